@@ -30,10 +30,11 @@ if hasattr(os, "sched_setaffinity"):
 
 import numpy as np  # noqa: E402
 
-from quadfail_controller.base import Observation, make_controller  # noqa: E402
-from quadfail_eval.runner import scenario_vehicle  # noqa: E402
-from quadfail_eval.scenario import load_scenario  # noqa: E402
-from quadfail_sim.wire import observation_from_state  # noqa: E402
+from quadfail_controller.base import Observation
+from quadfail_controller.registry import make_controller# noqa: E402
+from quadfail_core.scenario import plant_vehicle  # noqa: E402
+from quadfail_core.scenario import load_scenario  # noqa: E402
+from quadfail_core.wire import observation_from_state  # noqa: E402
 
 DEFAULT_CALLS = {"baseline": 20000, "dp": 20000, "dp-paper": 300, "ddpg": 20000}
 
@@ -55,7 +56,7 @@ def percentiles(ns: np.ndarray) -> dict:
 
 def time_controller(name: str, calls: int) -> dict:
     sc, states, health = inputs(1000)
-    vehicle = scenario_vehicle(sc)
+    vehicle = plant_vehicle(sc)
     ctrl = make_controller(name, vehicle, sc.target)
     ctrl.reset(1)
     for k in range(min(calls, 50)):  # warm-up: compile, fill caches
@@ -107,7 +108,7 @@ def ddpg_compiled_law(ctrl, states, health, calls: int) -> dict:
 def batched_throughput(name: str, sizes=(1, 64, 256, 1000), seconds: float = 1.0) -> list[dict]:
     """`act` on N vehicles at once (as `quadfail eval` calls it): time per call and vehicle-steps per second."""
     sc, states, health = inputs(max(sizes))
-    vehicle = scenario_vehicle(sc)
+    vehicle = plant_vehicle(sc)
     rows = []
     for n in sizes:
         ctrl = make_controller(name, vehicle, sc.target)

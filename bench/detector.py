@@ -34,13 +34,15 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from quadfail_controller.base import Observation, Target, make_controller  # noqa: E402
-from quadfail_eval.scenario import load_scenario  # noqa: E402
+from quadfail_controller.base import Observation
+from quadfail_controller.registry import make_controller# noqa: E402
+from quadfail_core.target import Target
+from quadfail_core.scenario import load_scenario  # noqa: E402
 from quadfail_fault.detector import DetectorConfig, FaultDetector  # noqa: E402
 from quadfail_sim.noise import SensorNoise  # noqa: E402
-from quadfail_sim.params import Vehicle, load_vehicle  # noqa: E402
+from quadfail_core.vehicle import Vehicle, load_vehicle  # noqa: E402
 from quadfail_sim.simulator import BatchSimulator  # noqa: E402
-from quadfail_sim.wire import observation_from_state  # noqa: E402
+from quadfail_core.wire import observation_from_state  # noqa: E402
 
 PERIOD_S = 0.01
 HEALTHY_SCENARIO = "detection/healthy_noisy_1000.yaml"

@@ -34,8 +34,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from quadfail_sim import dynamics, simulator  # noqa: E402
-from quadfail_sim.params import load_vehicle  # noqa: E402
-from quadfail_sim.state import N_STATES, P, PHI, PSI, Q, R, THETA, U, V, W, ZN  # noqa: E402
+from quadfail_core.vehicle import load_vehicle  # noqa: E402
+from quadfail_core.state import N_STATES, P, PHI, PSI, Q, R, THETA, U, V, W, ZN  # noqa: E402
 
 CONTROL_PERIOD_S = 0.01
 STEP_S = 0.002

@@ -19,7 +19,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
-from quadfail_bag.writer import BagWriter, QosProfile
+from quadfail_bag.topics import KNOWN, bag_qos
+from quadfail_bag.writer import BagWriter
 from quadfail_ros import topics
 from quadfail_ros.params import Param, declare, value
 from quadfail_ros.process import run_node
@@ -33,20 +34,6 @@ PARAMS = (
     Param("exit_on_run_end", False, "close the bag and exit once the sim reports the end of the run", read_only=True),
     Param("discovery_period_s", 0.5, "wall-clock seconds between looks for new topics", 0.05, 60.0),
 )
-# Topics known up front (type, QoS as offered); anything else is found by discovery.
-KNOWN = {
-    topics.STATE: ("nav_msgs/msg/Odometry", topics.LOCKSTEP_QOS),
-    topics.ROTOR_CMD: ("std_msgs/msg/Float64MultiArray", topics.LOCKSTEP_QOS),
-    topics.ROTOR_HEALTH: ("std_msgs/msg/Float64MultiArray", topics.LOCKSTEP_QOS),
-    topics.CLOCK: ("rosgraph_msgs/msg/Clock", topics.LOCKSTEP_QOS),
-    topics.ROTOR_STATE: ("sensor_msgs/msg/JointState", topics.MONITOR_QOS),
-    topics.DIAGNOSTICS: ("diagnostic_msgs/msg/DiagnosticArray", topics.MONITOR_QOS),
-    topics.FAULT_DETECTION: ("std_msgs/msg/Float64MultiArray", topics.MONITOR_QOS),
-    "/parameter_events": ("rcl_interfaces/msg/ParameterEvent",
-                          QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)),
-    "/rosout": ("rcl_interfaces/msg/Log", QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                                                      durability=DurabilityPolicy.TRANSIENT_LOCAL)),
-}
 # Types whose CDR starts with a builtin_interfaces/Time (a Header or Clock's clock): after the 4-byte
 # encapsulation header come int32 sec, uint32 nanosec, little-endian.
 STAMPED = {"nav_msgs/msg/Odometry", "sensor_msgs/msg/JointState", "diagnostic_msgs/msg/DiagnosticArray",
@@ -63,13 +50,6 @@ def message_class(type_name: str):
 def stamp_ns(data: bytes) -> int:
     sec, nanosec = struct.unpack_from("<iI", data, 4)
     return sec * 1_000_000_000 + nanosec
-
-
-def bag_qos(qos: QoSProfile) -> QosProfile:
-    return QosProfile(
-        history="keep_all" if qos.history == HistoryPolicy.KEEP_ALL else "keep_last", depth=qos.depth,
-        reliability="best_effort" if qos.reliability == ReliabilityPolicy.BEST_EFFORT else "reliable",
-        durability="transient_local" if qos.durability == DurabilityPolicy.TRANSIENT_LOCAL else "volatile")
 
 
 class RecorderNode(Node):
@@ -94,7 +74,7 @@ class RecorderNode(Node):
         self.get_logger().info(f"recording into {bag}")
 
     def _store_run_description(self) -> None:
-        from quadfail_eval import software_version
+        from quadfail_core.version import software_version
 
         scenario = value(self, "scenario")
         text = Path(scenario).read_text() if scenario else ""

@@ -14,10 +14,11 @@ import numpy as np
 
 from quadfail_bag.flight_record import FlightRecord, load_flight_record
 from quadfail_eval.metrics import MetricsAccumulator
-from quadfail_eval.runner import EvalResult, Trace, scenario_vehicle
-from quadfail_eval.scenario import scenario_from_dict
+from quadfail_eval.runner import EvalResult, Trace
+from quadfail_core.scenario import plant_vehicle
+from quadfail_core.scenario import scenario_from_dict
 from quadfail_sim.simulator import FLYING, TERMINATION_NAMES
-from quadfail_sim.state import INDEX
+from quadfail_core.state import INDEX
 
 
 def flight_result(record: FlightRecord) -> EvalResult:
@@ -41,7 +42,7 @@ def flight_result(record: FlightRecord) -> EvalResult:
     trace = Trace(np.array([0]), record.state_time_s[:n], state[:n, None], record.rotor_speed[:n, None],
                   record.command[:n, None])
     controller = record.controller + "".join(f" -> {to}" for _, _, to in record.switches)
-    return EvalResult(scenario, scenario_vehicle(scenario), controller, runs, trace)
+    return EvalResult(scenario, plant_vehicle(scenario), controller, runs, trace)
 
 
 def events(record: FlightRecord, period_s: float) -> list[tuple[float, str]]:

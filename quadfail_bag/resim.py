@@ -17,10 +17,10 @@ import numpy as np
 from rclpy.serialization import serialize_message
 
 from quadfail_bag.flight_record import FlightRecord, load_flight_record
-from quadfail_bag.recorder import KNOWN, bag_qos
+from quadfail_bag.topics import KNOWN, bag_qos
 from quadfail_bag.writer import BagWriter
 from quadfail_eval.runner import EvalResult, Period, run_scenario
-from quadfail_eval.scenario import scenario_from_dict
+from quadfail_core.scenario import scenario_from_dict
 from quadfail_ros import convert, topics
 
 
@@ -53,7 +53,7 @@ def resim(bag: Path, controller: str | None = None, out: Path | None = None) -> 
         writer.add_metadata("quadfail_scenario", {"path": record.scenario_path, "yaml": record.scenario_yaml,
                                                   "run": record.run, "controller": first})
         writer.add_metadata("quadfail_resim", {"source_bag": str(bag), "controller": first})
-        from quadfail_eval import software_version
+        from quadfail_core.version import software_version
 
         writer.add_metadata("quadfail_software", {"version": software_version()})
     decoded = []

@@ -6,14 +6,14 @@ import argparse
 import sys
 from pathlib import Path
 
-from quadfail_sim.config import ConfigError
+from quadfail_core.errors import ConfigError
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
     from quadfail_eval.plot import plot_result
     from quadfail_eval.report import format_table, write_json
     from quadfail_eval.runner import run_scenario
-    from quadfail_eval.scenario import load_scenario
+    from quadfail_core.scenario import load_scenario
 
     scenario = load_scenario(args.scenario).with_overrides(runs=args.runs, duration_s=args.duration)
     result = run_scenario(scenario, args.controller, trace_runs=args.trace_runs)
@@ -40,8 +40,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def cmd_vehicle(args: argparse.Namespace) -> int:
     from quadfail_sim.feasibility import three_rotor_margins
-    from quadfail_sim.params import load_vehicle
-    from quadfail_sim.paths import vehicles_dir
+    from quadfail_core.vehicle import load_vehicle
+    from quadfail_core.paths import vehicles_dir
 
     names = args.names or sorted(p.stem for p in vehicles_dir().glob("*.yaml"))
     for name in names:
@@ -57,7 +57,7 @@ def cmd_vehicle(args: argparse.Namespace) -> int:
 def cmd_fly(args: argparse.Namespace) -> int:
     from quadfail_eval.plot import plot_result
     from quadfail_eval.report import format_table, write_json
-    from quadfail_eval.scenario import load_scenario
+    from quadfail_core.scenario import load_scenario
     from quadfail_ros.bringup import fly, load_flight
 
     scenario = load_scenario(args.scenario)
@@ -150,7 +150,7 @@ def cmd_dp(args: argparse.Namespace) -> int:
     if args.dp_command == "build":
         from quadfail_controller.dp.build import BuildConfig, build_table
         from quadfail_controller.dp.policy import tables_dir
-        from quadfail_sim.params import load_vehicle
+        from quadfail_core.vehicle import load_vehicle
 
         vehicle = load_vehicle(args.vehicle)
         config = BuildConfig.small(args.reward) if args.small else BuildConfig(reward=args.reward)

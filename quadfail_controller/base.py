@@ -1,25 +1,15 @@
-"""The controller interface and registry. Every controller (baseline, DP, DDPG, ...) implements it;
-`quadfail eval` and the controller node both drive controllers through it and nothing else."""
+"""The controller interface. Every controller (baseline, DP, DDPG, ...) implements it; `quadfail eval`
+and the controller node both drive controllers through it and nothing else (names: `registry.py`)."""
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
-from quadfail_sim.params import Vehicle
-
-
-@dataclass(frozen=True)
-class Target:
-    """Where the vehicle should be: NED position (altitude = -Zn) and heading."""
-
-    altitude_m: float = 100.0
-    x_m: float = 0.0
-    y_m: float = 0.0
-    yaw_rad: float = 0.0
+from quadfail_core.target import Target
+from quadfail_core.vehicle import Vehicle
 
 
 @dataclass
@@ -55,40 +45,3 @@ class Controller(ABC):
         A controller that derives anything from its target overrides this and updates what it derived.
         """
         self.target = target
-
-
-ControllerFactory = Callable[[Vehicle, Target], Controller]
-REGISTRY: dict[str, ControllerFactory] = {}
-
-
-def register(name: str):
-    """Class decorator: make a controller selectable by name (scenario files, --controller, node parameter)."""
-
-    def decorate(cls):
-        if name in REGISTRY:
-            raise ValueError(f"controller {name!r} registered twice")
-        cls.name = name
-        REGISTRY[name] = cls
-        return cls
-
-    return decorate
-
-
-def available_controllers() -> list[str]:
-    _load_builtin()
-    return sorted(REGISTRY)
-
-
-def make_controller(name: str, vehicle: Vehicle, target: Target) -> Controller:
-    _load_builtin()
-    if name not in REGISTRY:
-        raise KeyError(f"unknown controller {name!r}; available: {', '.join(sorted(REGISTRY))}")
-    return REGISTRY[name](vehicle, target)
-
-
-def _load_builtin() -> None:
-    # Importing a controller module registers it.
-    from quadfail_controller import baseline  # noqa: F401
-    from quadfail_controller import ddpg_policy  # noqa: F401
-    from quadfail_controller import dp, dp_paper  # noqa: F401
-    from quadfail_controller import relaxed_hover  # noqa: F401

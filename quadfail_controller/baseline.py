@@ -20,8 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from quadfail_controller.base import Controller, Observation, Target, register
-from quadfail_sim.params import Vehicle
+from quadfail_controller.base import Controller, Observation
+from quadfail_core.target import Target
+from quadfail_core.vehicle import Vehicle
 
 
 @dataclass(frozen=True)
@@ -146,8 +147,9 @@ def spin_up_weak_rotors(rotor_speed_cmd: np.ndarray, health: np.ndarray | None, 
     return np.minimum(rotor_speed_cmd * speed_up, max_speed_radps)
 
 
-@register("baseline")
 class BaselineController(Controller):
+    name = "baseline"
+
     def __init__(self, vehicle: Vehicle, target: Target, gains: BaselineGains = BaselineGains()):
         super().__init__(vehicle, target)
         self.gains = gains

@@ -60,17 +60,18 @@ import torch.nn as nn
 import torch.nn.functional as F
 import yaml
 
-from quadfail_controller.base import Observation, Target
+from quadfail_controller.base import Observation
+from quadfail_core.target import Target
 from quadfail_controller.position_hold import NO_HOLD
 from quadfail_controller.ddpg_policy import (
     CANONICAL_FAILED_ROTOR, N_FEATURES, N_OUTPUTS, DDPGController, Policy, canonical_features, policy_from_parts,
     save_policy, spec_metadata,
 )
 from quadfail_controller.reward import get_reward
-from quadfail_fault.faults import RotorFault
-from quadfail_sim.config import ConfigError
-from quadfail_sim.params import Vehicle, load_vehicle
-from quadfail_sim.state import INDEX, N_ROTORS, P, PHI, Q, R, THETA, U, V, W, ZN
+from quadfail_core.faults import RotorFault
+from quadfail_core.errors import ConfigError
+from quadfail_core.vehicle import Vehicle, load_vehicle
+from quadfail_core.state import INDEX, N_ROTORS, P, PHI, Q, R, THETA, U, V, W, ZN
 
 PAPER_EPISODE_S = 170.0  # the paper's DDPG episode length, for "episode equivalents"
 PAPER_EPISODES = 130_000
@@ -470,7 +471,7 @@ class EvalResult:
 
 
 def make_env(cfg: Config, vehicle: Vehicle, n: int, duration_s: float, randomize: dict[str, list[float]]):
-    from quadfail_sim.env import QuadFailVectorEnv
+    from quadfail_controller.env import QuadFailVectorEnv
 
     alt = cfg.target_altitude_m
     nominal = {name: 0.0 for name in INDEX}

@@ -58,11 +58,12 @@ from typing import Any
 import numpy as np
 from numba import njit, prange
 
-from quadfail_controller.base import Controller, Observation, Target, register
+from quadfail_controller.base import Controller, Observation
+from quadfail_core.target import Target
 from quadfail_controller.position_hold import TARGET_X, TARGET_Y, PositionHold
 import quadfail_sim.simulator  # noqa: F401,E402  (picks numba's threading layer before our parallel kernel runs)
-from quadfail_sim.params import Vehicle
-from quadfail_sim.state import N_ROTORS, N_STATES
+from quadfail_core.vehicle import Vehicle
+from quadfail_core.state import N_ROTORS, N_STATES
 
 FORMAT = "quadfail.ddpg_policy"
 FORMAT_VERSION = 1
@@ -90,7 +91,7 @@ class PolicyFileError(ValueError):
 
 
 def shipped_policy_path() -> Path:
-    from quadfail_sim.paths import share_dir
+    from quadfail_core.paths import share_dir
 
     return share_dir() / "models" / "ddpg" / "policy.pt"
 
@@ -567,11 +568,12 @@ def policy_from_parts(tensors: dict[str, Any], metadata: dict[str, Any], source:
 # The controller
 # ----------------------------------------------------------------------------------------------
 
-@register("ddpg")
 class DDPGController(Controller):
     """The shipped DDPG policy (or `policy`, a Policy or a file) for a vehicle that lost a rotor; the
     nominal baseline while all rotors are healthy. `$QUADFAIL_DDPG_POLICY` overrides the shipped file.
     hold: the position loop around the policy (`position_hold.py`; NO_HOLD: the policy alone)."""
+    name = "ddpg"
+
 
     def __init__(self, vehicle: Vehicle, target: Target, policy: Policy | str | Path | None = None,
                  assumed_failed_rotor: int = CANONICAL_FAILED_ROTOR, hold: PositionHold = PositionHold()):

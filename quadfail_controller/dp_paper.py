@@ -22,17 +22,19 @@ import itertools
 
 import numpy as np
 
-from quadfail_controller.base import Controller, Observation, Target, register
+from quadfail_controller.base import Controller, Observation
+from quadfail_core.target import Target
 from quadfail_controller.baseline import BaselineController
 from quadfail_controller.reward import SwitchedReward
-from quadfail_sim.params import Vehicle
+from quadfail_core.vehicle import Vehicle
 from quadfail_sim.simulator import BatchSimulator
 
 LOST_BELOW = 0.5
 
 
-@register("dp-paper")
 class PaperDPController(Controller):
+    name = "dp-paper"
+
     def __init__(self, vehicle: Vehicle, target: Target, levels: int = 9, reward=None, horizon_periods: int = 1):
         super().__init__(vehicle, target)
         if levels < 2 or horizon_periods < 1:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from quadfail_controller.base import Target
+from quadfail_core.target import Target
 
 
 @dataclass(frozen=True)

@@ -5,8 +5,8 @@ A reward is any callable
     reward(state, action, next_state, target) -> (N,) float64
 
 with `state` and `next_state` (N, 12) the true plant states before and after one control period
-(paper order, `quadfail_sim.state`), `action` (N, 4) the rotor-speed command [rad/s] as the agent
-gave it (before the plant saturates it) and `target` a `quadfail_controller.base.Target`. Like the
+(paper order, `quadfail_core.state`), `action` (N, 4) the rotor-speed command [rad/s] as the agent
+gave it (before the plant saturates it) and `target` a `quadfail_core.target.Target`. Like the
 paper ("the difference between the desired target state and the attained state after the time
 step"), the rewards here score `next_state`; `state` and `action` are there for rewards that want
 them (effort, rate of change). `REWARDS` selects one by name (scenario files, the Gymnasium env).
@@ -22,8 +22,8 @@ from typing import Callable, Union
 
 import numpy as np
 
-from quadfail_controller.base import Target
-from quadfail_sim.state import N_STATES, P, Q, R, ZN, altitude
+from quadfail_core.target import Target
+from quadfail_core.state import N_STATES, P, Q, R, ZN, altitude
 
 Reward = Callable[[np.ndarray, np.ndarray, np.ndarray, Target], np.ndarray]
 

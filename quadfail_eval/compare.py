@@ -27,9 +27,9 @@ import yaml
 
 from quadfail_eval.metrics import RunMetrics
 from quadfail_eval.runner import EvalResult, run_scenario
-from quadfail_eval.scenario import load_scenario
-from quadfail_sim.config import ConfigError
-from quadfail_sim.paths import config_dir, scenarios_dir
+from quadfail_core.scenario import load_scenario
+from quadfail_core.errors import ConfigError
+from quadfail_core.paths import config_dir, scenarios_dir
 
 SUITE_KEYS = {"name", "description", "controllers", "groups", "run_limits", "duration_limits"}
 
@@ -90,7 +90,7 @@ def resolve_suite_path(name_or_path: str | Path) -> Path:
 
 
 def load_suite(name_or_path: str | Path) -> Suite:
-    from quadfail_controller.base import available_controllers
+    from quadfail_controller.registry import available_controllers
 
     path = resolve_suite_path(name_or_path)
     data = yaml.safe_load(path.read_text())
@@ -147,7 +147,7 @@ def aggregate(controller: str, group: str, runs: list[RunMetrics], wall_s: float
 
 def offline_cost(controller: str) -> str:
     """What the controller cost before flight, from the metadata of the shipped file."""
-    from quadfail_sim.paths import share_dir
+    from quadfail_core.paths import share_dir
 
     models_dir = share_dir() / "models"
     if controller == "dp":
@@ -253,7 +253,7 @@ def plot_suite(suite: Suite, cells: list[Cell], first: dict[str, EvalResult], pa
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from quadfail_sim.state import XN, YN, ZN
+    from quadfail_core.state import XN, YN, ZN
 
     fig, axes = plt.subplots(1, 3, figsize=(18, 5), constrained_layout=True)
     width = 0.8 / len(suite.controllers)

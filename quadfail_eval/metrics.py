@@ -27,7 +27,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from quadfail_sim.simulator import FLYING, GROUND, TERMINATION_NAMES, BatchSimulator
-from quadfail_sim.state import PHI, R, THETA, XN, YN, ZN
+from quadfail_core.state import PHI, R, THETA, XN, YN, ZN
 
 LANDING_MAX_SPEED_MPS = 1.0  # touchdown vertical speed a landing may not exceed
 LANDING_MAX_TILT_DEG = 30.0  # and the tilt: upright enough for the legs to take the landing

@@ -11,7 +11,7 @@ matplotlib.use("Agg")  # files only; no display on a flight computer or CI
 import matplotlib.pyplot as plt  # noqa: E402
 
 from quadfail_eval.runner import EvalResult  # noqa: E402
-from quadfail_sim.state import INDEX  # noqa: E402
+from quadfail_core.state import INDEX  # noqa: E402
 
 STATES_WINDOW_S = 180.0
 

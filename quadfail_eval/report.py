@@ -13,7 +13,7 @@ TABLE_ROWS = 20  # runs listed one per line; bigger batches list their worst run
 
 
 def result_to_dict(result: EvalResult) -> dict:
-    from quadfail_eval import software_version
+    from quadfail_core.version import software_version
 
     sc = result.scenario
     return {

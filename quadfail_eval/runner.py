@@ -16,15 +16,16 @@ from dataclasses import dataclass, replace
 import numpy as np
 from tqdm import tqdm
 
-from quadfail_controller.base import Controller, Observation, make_controller
+from quadfail_controller.base import Controller, Observation
+from quadfail_controller.registry import make_controller
 from quadfail_controller.landing import Landing
 from quadfail_eval.metrics import MetricsAccumulator, RunMetrics
-from quadfail_eval.scenario import Scenario
+from quadfail_core.scenario import Scenario, controller_vehicle, plant_vehicle
 from quadfail_sim.noise import SensorNoise
-from quadfail_sim.params import Vehicle, load_vehicle
+from quadfail_core.vehicle import Vehicle
 from quadfail_sim.simulator import BatchSimulator
-from quadfail_sim.state import N_ROTORS
-from quadfail_sim.wire import observation_from_state, wire_time
+from quadfail_core.state import N_ROTORS
+from quadfail_core.wire import observation_from_state, wire_time
 
 TRACE_POINTS = 20000  # samples per traced run, at least; longer runs are decimated
 
@@ -47,23 +48,6 @@ class EvalResult:
     controller: str
     runs: list[RunMetrics]
     trace: Trace
-
-
-def controller_vehicle(scenario: Scenario) -> Vehicle:
-    """The vehicle as the controller and the detector model it: the vehicle file."""
-    overrides = {"thrust_model": scenario.thrust_model} if scenario.thrust_model else {}
-    return load_vehicle(scenario.vehicle, **overrides)
-
-
-def scenario_vehicle(scenario: Scenario) -> Vehicle:
-    """The plant: the vehicle file with the scenario's mass and inertia mismatch (`plant_scale`)."""
-    model = controller_vehicle(scenario)
-    if scenario.plant_mass_scale == 1.0 and scenario.plant_inertia_scale == 1.0:
-        return model
-    j = scenario.plant_inertia_scale
-    return replace(model, mass_kg=model.mass_kg * scenario.plant_mass_scale, inertia_xx=model.inertia_xx * j,
-                   inertia_yy=model.inertia_yy * j, inertia_zz=model.inertia_zz * j, inertia_xz=model.inertia_xz * j,
-                   name=f"{model.name} (mass x{scenario.plant_mass_scale:g}, inertia x{j:g})")
 
 
 @dataclass
@@ -89,7 +73,7 @@ def run_scenario(scenario: Scenario, controller: Controller | str | None = None,
     sees every period, `max_periods` ends the run early, and `first_run` numbers the runs from there
     (their random draws and noise), so one recorded run k can be flown again alone.
     """
-    vehicle, model = scenario_vehicle(scenario), controller_vehicle(scenario)
+    vehicle, model = plant_vehicle(scenario), controller_vehicle(scenario)
     if controller is None or isinstance(controller, str):
         controller = make_controller(controller or scenario.controller, model, scenario.target)
     n, period, steps = scenario.runs, scenario.control_period_s, scenario.control_steps

@@ -47,8 +47,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from quadfail_sim.params import Vehicle
-from quadfail_sim.state import N_ROTORS, N_STATES
+from quadfail_core.vehicle import Vehicle
+from quadfail_core.state import N_ROTORS, N_STATES
 from quadfail_sim.thrust import thrust_coefficients
 
 

@@ -19,8 +19,8 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64MultiArray
 
-from quadfail_eval.scenario import load_scenario
-from quadfail_fault.faults import FaultSchedule, RotorFault
+from quadfail_core.scenario import load_scenario
+from quadfail_core.faults import FaultSchedule, RotorFault
 from quadfail_ros import convert, topics
 from quadfail_ros.params import Param, declare, value
 from quadfail_ros.process import run_node

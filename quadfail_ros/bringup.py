@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quadfail_eval.scenario import Scenario, load_scenario, resolve_scenario_path
+from quadfail_core.scenario import Scenario, load_scenario, resolve_scenario_path
 
 STOP_TIMEOUT_S = 10.0
 RECORDER_START_S = 30.0
@@ -90,7 +90,7 @@ class FlightResult:
 
 def fly(scenario_name: str, controller: str | None = None, realtime: bool = False, run_dir: Path | None = None,
         timeout_s: float | None = None, extra: dict | None = None, echo=print, record: bool = True) -> FlightResult:
-    from quadfail_controller.base import available_controllers
+    from quadfail_controller.registry import available_controllers
 
     scenario_path = str(resolve_scenario_path(scenario_name).resolve())
     sc = load_scenario(scenario_path)
@@ -178,10 +178,11 @@ def stop_all(nodes: list[NodeProcess]) -> dict:
 def load_flight(scenario: Scenario, trajectory: Path, controller: str):
     """The flight as an EvalResult, so `quadfail eval`'s report and plot code serve it too."""
     from quadfail_eval.metrics import RunMetrics
-    from quadfail_eval.runner import EvalResult, Trace, scenario_vehicle
+    from quadfail_eval.runner import EvalResult, Trace
+    from quadfail_core.scenario import plant_vehicle
 
     data = np.load(trajectory)
     trace = Trace(np.array([0]), data["time_s"], data["state"][:, None], data["rotor_speed"][:, None],
                   data["rotor_speed_cmd"][:, None])
     run = RunMetrics(**json.loads(str(data["metrics"])))
-    return EvalResult(scenario, scenario_vehicle(scenario), controller, [run], trace), json.loads(str(data["counts"]))
+    return EvalResult(scenario, plant_vehicle(scenario), controller, [run], trace), json.loads(str(data["counts"]))

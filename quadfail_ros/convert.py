@@ -1,4 +1,4 @@
-"""Message <-> array conversions. The numbers go through `quadfail_sim.wire`, the same code
+"""Message <-> array conversions. The numbers go through `quadfail_core.wire`, the same code
 `quadfail eval` uses, so the controller node and eval see identical observations."""
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from quadfail_ros.topics import BODY_FRAME, ROTOR_JOINTS, WORLD_FRAME
-from quadfail_sim.state import N_ROTORS
-from quadfail_sim.wire import euler_from_quaternion, quaternion_from_euler, stamp_from_time, time_from_stamp
+from quadfail_core.state import N_ROTORS
+from quadfail_core.wire import euler_from_quaternion, quaternion_from_euler, stamp_from_time, time_from_stamp
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 

@@ -15,7 +15,7 @@ from collections import Counter
 
 import numpy as np
 
-from quadfail_sim.state import N_ROTORS
+from quadfail_core.state import N_ROTORS
 
 FAILSAFE_POLICIES = ("hold", "stop")
 

@@ -36,7 +36,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from quadfail_sim.params import Vehicle
+from quadfail_core.vehicle import Vehicle
 from quadfail_sim.thrust import thrust_coefficients
 
 N_PLANT = 16  # 12 paper states + 4 rotor speeds

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadfail_sim.params import Vehicle
+from quadfail_core.vehicle import Vehicle
 
 
 @dataclass(frozen=True)

@@ -21,8 +21,8 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 
 from quadfail_eval.metrics import MetricsAccumulator
-from quadfail_eval.runner import scenario_vehicle
-from quadfail_eval.scenario import load_scenario
+from quadfail_core.scenario import plant_vehicle
+from quadfail_core.scenario import load_scenario
 from quadfail_ros import convert, topics
 from quadfail_ros.recorder_match import unmatched_topics
 from quadfail_ros.params import Param, declare, value
@@ -30,8 +30,8 @@ from quadfail_ros.process import run_node
 from quadfail_sim.command_input import FAILSAFE_POLICIES, CommandInput
 from quadfail_sim.noise import SensorNoise
 from quadfail_sim.simulator import TERMINATION_NAMES, BatchSimulator
-from quadfail_sim.state import N_STATES
-from quadfail_sim.wire import wire_time
+from quadfail_core.state import N_STATES
+from quadfail_core.wire import wire_time
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -87,7 +87,7 @@ class SimNode(Node):
             sim_step_s=value(self, "sim_step_s") or None,
             control_rate_hz=(1.0 / value(self, "control_period_s")) if value(self, "control_period_s") else None,
         )
-        self.vehicle = scenario_vehicle(self.scenario)
+        self.vehicle = plant_vehicle(self.scenario)
         initial = list(value(self, "initial_state"))
         if initial == [0.0]:
             initial = self.scenario.initial_state_of(run)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from quadfail_sim.state import N_STATES
+from quadfail_core.state import N_STATES
 
 BLOCK = 1024  # control steps of noise drawn at once per run
 

@@ -15,8 +15,8 @@ import numpy as np
 from quadfail_sim.dynamics import (  # noqa: F401 (re-exported)
     DEFAULT_STEP_S, FLYING, GROUND, N_PLANT, TUMBLE_PITCH_RAD, TUMBLED, _step_parallel, _step_serial, pack_vehicle,
 )
-from quadfail_sim.params import Vehicle
-from quadfail_sim.state import N_ROTORS, N_STATES
+from quadfail_core.vehicle import Vehicle
+from quadfail_core.state import N_ROTORS, N_STATES
 
 # numba's own thread pool: OpenMP's workers spin while they wait, which on a shared 2-core machine
 # made 64-vehicle steps 10x slower; an explicit NUMBA_THREADING_LAYER still wins.

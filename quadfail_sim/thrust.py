@@ -24,7 +24,7 @@ rotor, which otherwise would lift in edgewise flow.
 
 from __future__ import annotations
 
-from quadfail_sim.params import Vehicle
+from quadfail_core.vehicle import Vehicle
 
 
 def thrust_coefficients(vehicle: Vehicle) -> tuple[float, float, float, float]:

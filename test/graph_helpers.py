@@ -109,7 +109,8 @@ def hold_speed_module(directory: Path, speed: float) -> str:
     path.write_text(f'''"""Test wrapper: the controller node, one more controller."""
 import numpy as np
 
-from quadfail_controller.base import Controller, register
+from quadfail_controller.base import Controller
+from quadfail_controller.registry import register
 
 HOLD_SPEED_RADPS = {speed!r}
 
@@ -125,8 +126,10 @@ class HoldSpeed(Controller):
 
 def _warm_up():
     """Load the baseline's compiled law now, not on the first state of a real-time flight."""
-    from quadfail_controller.base import Observation, Target, make_controller
-    from quadfail_sim.params import load_vehicle
+    from quadfail_controller.base import Observation
+from quadfail_controller.registry import make_controller
+    from quadfail_core.target import Target
+    from quadfail_core.vehicle import load_vehicle
 
     controller = make_controller("baseline", load_vehicle("hummingbird"), Target())
     controller.reset(1)

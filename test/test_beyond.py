@@ -9,10 +9,11 @@ import yaml
 
 from quadfail_eval.compare import format_markdown, load_suite, run_suite
 from quadfail_eval.metrics import MetricsAccumulator
-from quadfail_eval.runner import controller_vehicle, run_scenario, scenario_vehicle
-from quadfail_eval.scenario import load_scenario, scenario_from_dict
-from quadfail_sim.config import ConfigError
-from quadfail_sim.paths import scenarios_dir
+from quadfail_core.scenario import controller_vehicle, plant_vehicle
+from quadfail_eval.runner import run_scenario
+from quadfail_core.scenario import load_scenario, scenario_from_dict
+from quadfail_core.errors import ConfigError
+from quadfail_core.paths import scenarios_dir
 from quadfail_sim.simulator import FLYING, GROUND
 
 
@@ -24,7 +25,7 @@ def nominal_dict(**changes):
 
 def test_plant_scale_changes_the_plant_not_the_controllers_model():
     sc = scenario_from_dict(nominal_dict(plant_scale={"mass": 1.1, "inertia": 0.9}), "t.yaml")
-    plant, model = scenario_vehicle(sc), controller_vehicle(sc)
+    plant, model = plant_vehicle(sc), controller_vehicle(sc)
     assert plant.mass_kg == pytest.approx(1.1 * model.mass_kg)
     assert plant.inertia_zz == pytest.approx(0.9 * model.inertia_zz)
     assert model.mass_kg == controller_vehicle(load_scenario("nominal")).mass_kg

@@ -13,10 +13,10 @@ from rosbags.typesys import Stores, get_typestore
 from graph_helpers import set_parameter_at
 from quadfail_bag.detect import detect_recorded
 from quadfail_bag.resim import resim
-from quadfail_eval.scenario import load_scenario
+from quadfail_core.scenario import load_scenario
 from quadfail_ros import topics
 from quadfail_ros.bringup import fly, load_flight
-from quadfail_sim.paths import scenarios_dir
+from quadfail_core.paths import scenarios_dir
 
 
 def shipped_for(tmp_path, shipped: str, **changes):

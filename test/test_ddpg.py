@@ -15,16 +15,18 @@ import numpy as np
 import pytest
 import torch
 
-from quadfail_controller.base import Observation, Target, make_controller
+from quadfail_controller.base import Observation
+from quadfail_controller.registry import make_controller
+from quadfail_core.target import Target
 from quadfail_controller.baseline import BaselineController
 from quadfail_controller.ddpg import Actor, Config, HoverReward, evaluate, make_policy, train
 from quadfail_controller.ddpg_policy import (
     DDPGController, PolicyFileError, load_policy, save_policy, shipped_policy_path, symmetry_frames,
 )
 from quadfail_eval.runner import run_scenario
-from quadfail_eval.scenario import load_scenario
-from quadfail_sim.params import load_vehicle
-from quadfail_sim.state import INDEX, ZN
+from quadfail_core.scenario import load_scenario
+from quadfail_core.vehicle import load_vehicle
+from quadfail_core.state import INDEX, ZN
 
 HUMMINGBIRD = load_vehicle("hummingbird")
 
@@ -300,7 +302,7 @@ def test_each_rotor_loss_flies_as_the_mirror_image_of_rotor_4(rotor):
         out[..., 3:6] = det * state[..., 3:6] * d
         return out
 
-    from quadfail_fault.faults import RotorFault
+    from quadfail_core.faults import RotorFault
     runs = {}
     for k, x0 in ((rotor, x), (4, None)):
         sc = dataclasses.replace(base, duration_s=3.0, faults=(RotorFault(rotor=k, time_s=0.0, effectiveness=0.0),),

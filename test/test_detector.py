@@ -6,13 +6,15 @@ import dataclasses
 import numpy as np
 import pytest
 
-from quadfail_controller.base import Observation, Target, make_controller
-from quadfail_eval.scenario import load_scenario
+from quadfail_controller.base import Observation
+from quadfail_controller.registry import make_controller
+from quadfail_core.target import Target
+from quadfail_core.scenario import load_scenario
 from quadfail_fault.detector import DetectorConfig, FaultDetector
 from quadfail_sim.noise import SensorNoise
-from quadfail_sim.params import load_vehicle
+from quadfail_core.vehicle import load_vehicle
 from quadfail_sim.simulator import BatchSimulator
-from quadfail_sim.wire import observation_from_state
+from quadfail_core.wire import observation_from_state
 
 PERIOD_S = 0.01
 HEALTHY = "detection/healthy_noisy_1000.yaml"

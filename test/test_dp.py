@@ -7,16 +7,17 @@ import numpy as np
 import pytest
 
 from quadfail_cli.main import main as quadfail
-from quadfail_controller.base import Controller, Observation, available_controllers, make_controller
+from quadfail_controller.base import Controller, Observation
+from quadfail_controller.registry import available_controllers, make_controller
 from quadfail_controller.dp import kernels
 from quadfail_controller.dp.frame import reduced_attitude, state_from_reduced, symmetry_transform
 from quadfail_controller.dp.policy import DPController, default_table_path
 from quadfail_controller.dp.table import TableError, load_table
 from quadfail_eval.runner import run_scenario
-from quadfail_eval.scenario import load_scenario
-from quadfail_sim.params import load_vehicle
+from quadfail_core.scenario import load_scenario
+from quadfail_core.vehicle import load_vehicle
 from quadfail_sim.simulator import BatchSimulator
-from quadfail_sim.state import ZN
+from quadfail_core.state import ZN
 
 
 @pytest.fixture(scope="module")

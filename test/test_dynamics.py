@@ -1,7 +1,7 @@
 """The plant core (quadfail_sim: dynamics, thrust, integrator, simulator, params), checked against
 closed forms, the paper's Table 2 with DESIGN.md's errata, and independent re-derivations.
 
-Conventions (see quadfail_sim/state.py and dynamics.py): body FRD, world NED, ground at Zn = 0;
+Conventions (see quadfail_core/state.py and dynamics.py): body FRD, world NED, ground at Zn = 0;
 plant state per vehicle = 12 paper states + 4 rotor speeds [rad/s]; rotor spin +1 = clockwise seen
 from above (spin vector +z_body). Rotors 1 (+Lx,+Ly) and 2 (-Lx,-Ly) spin clockwise, 3 (+Lx,-Ly)
 and 4 (-Lx,+Ly) counter-clockwise.
@@ -18,10 +18,10 @@ import yaml
 
 from quadfail_sim.dynamics import (FLOOR_THRUST, K_INFLOW, K_INPLANE, K_STATIC, N_PLANT, ROTOR_INERTIA, derivative,
                                    pack_vehicle, rotation_body_to_ned, rotor_thrust, rotor_wrench)
-from quadfail_sim.params import ConfigError, load_vehicle, vehicle_from_dict
-from quadfail_sim.paths import vehicles_dir
+from quadfail_core.vehicle import ConfigError, load_vehicle, vehicle_from_dict
+from quadfail_core.paths import vehicles_dir
 from quadfail_sim.simulator import GROUND, BatchSimulator
-from quadfail_sim.state import N_STATES, P, PHI, PSI, Q, R, THETA, U, V, W, XN, YN, ZN
+from quadfail_core.state import N_STATES, P, PHI, PSI, Q, R, THETA, U, V, W, XN, YN, ZN
 
 VEHICLES = ("hummingbird", "x500")
 MODELS = ("quadratic", "blade_element")

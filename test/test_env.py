@@ -1,4 +1,4 @@
-"""quadfail_sim.env: the Gymnasium environments, and quadfail_controller.reward."""
+"""quadfail_controller.env: the Gymnasium environments, and quadfail_controller.reward."""
 
 from __future__ import annotations
 
@@ -10,14 +10,15 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode
 
-from quadfail_controller.base import Observation, Target
+from quadfail_controller.base import Observation
+from quadfail_core.target import Target
 from quadfail_controller.baseline import BaselineController
 from quadfail_controller.reward import REWARDS, AltitudeRateReward, SwitchedReward, get_reward
-from quadfail_fault.faults import FaultSchedule, RotorFault
-from quadfail_sim.env import ENV_ID, QuadFailEnv, QuadFailVectorEnv, fault_health, reset_vehicles
-from quadfail_sim.params import load_vehicle
+from quadfail_core.faults import FaultSchedule, RotorFault
+from quadfail_controller.env import ENV_ID, QuadFailEnv, QuadFailVectorEnv, fault_health, reset_vehicles
+from quadfail_core.vehicle import load_vehicle
 from quadfail_sim.simulator import BatchSimulator
-from quadfail_sim.state import N_STATES, R, ZN
+from quadfail_core.state import N_STATES, R, ZN
 
 # What check_env says about spaces we chose on purpose (module docstring): unbounded states, rad/s actions.
 EXPECTED_WARNINGS = ("symmetric and normalized", "minimum value is -infinity", "maximum value is infinity",

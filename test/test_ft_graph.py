@@ -8,9 +8,9 @@ import yaml
 
 from graph_helpers import set_parameter_at
 from quadfail_bag.flight_record import load_flight_record
-from quadfail_eval.scenario import load_scenario
+from quadfail_core.scenario import load_scenario
 from quadfail_ros.bringup import fly, load_flight
-from quadfail_sim.paths import scenarios_dir
+from quadfail_core.paths import scenarios_dir
 
 BAND_M = 2.0
 SETTLE_S = 10.0

@@ -27,8 +27,9 @@ import numpy as np
 import pytest
 
 from graph_helpers import Monitor, Proc, counts_of, finite_states, hold_speed_module, stop_procs, wait_for
-from quadfail_eval.runner import run_scenario, scenario_vehicle
-from quadfail_eval.scenario import load_scenario
+from quadfail_eval.runner import run_scenario
+from quadfail_core.scenario import plant_vehicle
+from quadfail_core.scenario import load_scenario
 from quadfail_ros.bringup import fly, graph_nodes
 
 T = 0.01  # control period of every scenario here [s]
@@ -159,7 +160,7 @@ def test_lockstep_randomised_run_matches_eval(tmp_path, run):
 def live(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("live")
     scenario = write(tmp / "live.yaml", HOVER.format(name="graph_live", duration=600))
-    vehicle = scenario_vehicle(load_scenario(scenario))
+    vehicle = plant_vehicle(load_scenario(scenario))
     hold = float(round(vehicle.hover_rotor_speed_radps)) + 0.5  # a speed the baseline never commands exactly
     module = hold_speed_module(tmp, hold)
     env = {"PYTHONPATH": os.pathsep.join([str(tmp)] + [p for p in [os.environ.get("PYTHONPATH")] if p])}
@@ -380,7 +381,7 @@ def lone_sim(tmp_path, procs, monitor):
         procs.append(proc)
         proc.start()
         wait_for(lambda: monitor.rec.states, 60, "the sim's first state")
-        return proc, scenario_vehicle(load_scenario(scenario))
+        return proc, plant_vehicle(load_scenario(scenario))
     return start
 
 

@@ -6,14 +6,16 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from quadfail_controller.base import Observation, Target, make_controller
+from quadfail_controller.base import Observation
+from quadfail_controller.registry import make_controller
+from quadfail_core.target import Target
 from quadfail_controller.landing import Landing, LandingProfile
-from quadfail_eval.runner import scenario_vehicle
-from quadfail_eval.scenario import load_scenario
+from quadfail_core.scenario import plant_vehicle
+from quadfail_core.scenario import load_scenario
 from quadfail_sim.noise import SensorNoise
 from quadfail_sim.simulator import GROUND, TUMBLED, BatchSimulator
-from quadfail_sim.state import INDEX, PHI, THETA, ZN
-from quadfail_sim.wire import observation_from_state, wire_time
+from quadfail_core.state import INDEX, PHI, THETA, ZN
+from quadfail_core.wire import observation_from_state, wire_time
 
 HOVER_M = 20.0  # the hover the landings start from (lower than the nominal 100 m, to keep the test short)
 MAX_TOUCHDOWN_MPS = 1.0
@@ -33,7 +35,7 @@ def fly(sc, controller, duration_s: float, target_of_time=None):
     """Fly sc's runs with `controller` as the runner does; from each period on where
     target_of_time(t) is not None, the controller is handed that target before it acts.
     Returns the simulator at the end (its termination, touchdown and state)."""
-    vehicle = scenario_vehicle(sc)
+    vehicle = plant_vehicle(sc)
     controller = make_controller(controller, vehicle, sc.target) if isinstance(controller, str) else controller
     n, period = sc.runs, sc.control_period_s
     sim = BatchSimulator(vehicle, n, step_s=sc.sim_step_s)
@@ -104,7 +106,7 @@ def test_profile_refuses_nonsense():
 def test_set_target_flies_as_a_controller_built_for_that_target(name):
     """set_target(t) leaves a controller computing exactly what one constructed for t computes."""
     sc = hover_scenario(runs=2)
-    vehicle = scenario_vehicle(sc)
+    vehicle = plant_vehicle(sc)
     new = Target(17.0, x_m=1.0, y_m=-0.5, yaw_rad=0.4)
     moved, built = make_controller(name, vehicle, sc.target), make_controller(name, vehicle, new)
     moved.reset(2)
@@ -121,7 +123,7 @@ def test_set_target_flies_as_a_controller_built_for_that_target(name):
 
 def test_set_target_keeps_the_baseline_altitude_integral():
     sc = hover_scenario(rotor_lost=False)
-    controller = make_controller("baseline", scenario_vehicle(sc), sc.target)
+    controller = make_controller("baseline", plant_vehicle(sc), sc.target)
     fly(sc, controller, 3.0, lambda t: Target(HOVER_M - 2.0))  # a step down winds the integrator
     integral = controller.altitude_error_integral.copy()
     assert np.all(integral != 0.0)
@@ -134,7 +136,7 @@ def test_set_target_keeps_the_baseline_altitude_integral():
 def test_set_target_moves_the_hold_altitude(name, rotor_lost, new_altitude_m):
     """Hover at 20 m (rotor 4 lost for dp and ddpg), then told a new altitude at 10 s: it goes there and stays."""
     sc = hover_scenario(rotor_lost=rotor_lost)
-    vehicle = scenario_vehicle(sc)
+    vehicle = plant_vehicle(sc)
     controller = make_controller(name, vehicle, sc.target)
     new = Target(new_altitude_m)
     sim = fly(sc, controller, 40.0, lambda t: new if t >= 10.0 else None)

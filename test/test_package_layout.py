@@ -166,9 +166,9 @@ def test_console_script_runs(install_tree, name):
 
 
 def test_installed_code_finds_installed_share(install_tree):
-    """The colcon case of quadfail_sim.paths: code from the install tree reads install/share/quadfail."""
+    """The colcon case of quadfail_core.paths: code from the install tree reads install/share/quadfail."""
     code = (
-        "import quadfail_cli, quadfail_sim.paths as p; "
+        "import quadfail_cli, quadfail_core.paths as p; "
         "print(quadfail_cli.__file__); print(p.share_dir())"
     )
     proc = _run([sys.executable, "-c", code], env=install_tree.env(), cwd=install_tree.root, timeout=RUN_TIMEOUT_S)

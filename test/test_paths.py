@@ -1,4 +1,4 @@
-"""quadfail_sim.paths: the share-directory lookup order (see its docstring)."""
+"""quadfail_core.paths: the share-directory lookup order (see its docstring)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-PATHS_PY = REPO / "quadfail_sim" / "paths.py"
+PATHS_PY = REPO / "quadfail_core" / "paths.py"
 
 
 def _load_copy(dest_pkg: Path):
@@ -45,7 +45,7 @@ def test_import_pulls_in_no_ros():
 
 
 def test_env_override_wins(tmp_path, monkeypatch):
-    from quadfail_sim import paths
+    from quadfail_core import paths
 
     monkeypatch.setenv("QUADFAIL_SHARE", str(tmp_path))
     assert paths.share_dir() == tmp_path
@@ -58,20 +58,20 @@ def test_env_override_wins(tmp_path, monkeypatch):
 def test_source_checkout_beats_ament_index(tmp_path, monkeypatch):
     if not (REPO / "config").is_dir():
         pytest.skip("this checkout has no config/ yet")
-    from quadfail_sim import paths
+    from quadfail_core import paths
 
     _fake_prefix(tmp_path / "prefix")
     monkeypatch.delenv("QUADFAIL_SHARE", raising=False)
     monkeypatch.setenv("AMENT_PREFIX_PATH", str(tmp_path / "prefix"))
     if Path(paths.__file__).resolve().parent.parent != REPO:
-        pytest.skip("quadfail_sim is not imported from this checkout")
+        pytest.skip("quadfail_core is not imported from this checkout")
     assert paths.share_dir() == REPO
     assert paths.vehicles_dir() == REPO / "config" / "vehicles"
 
 
 def test_installed_copy_uses_ament_index(tmp_path, monkeypatch):
     pytest.importorskip("ament_index_python")
-    mod = _load_copy(tmp_path / "site-packages" / "quadfail_sim")
+    mod = _load_copy(tmp_path / "site-packages" / "quadfail_core")
     share = _fake_prefix(tmp_path / "prefix")
     monkeypatch.delenv("QUADFAIL_SHARE", raising=False)
     monkeypatch.setenv("AMENT_PREFIX_PATH", str(tmp_path / "prefix"))
@@ -79,7 +79,7 @@ def test_installed_copy_uses_ament_index(tmp_path, monkeypatch):
 
 
 def test_installed_copy_falls_back_to_sys_prefix_then_fails(tmp_path, monkeypatch):
-    mod = _load_copy(tmp_path / "site-packages" / "quadfail_sim")
+    mod = _load_copy(tmp_path / "site-packages" / "quadfail_core")
     monkeypatch.delenv("QUADFAIL_SHARE", raising=False)
     monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)
     monkeypatch.setattr(sys, "prefix", str(tmp_path / "venv"))

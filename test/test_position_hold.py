@@ -7,17 +7,18 @@ import numpy as np
 import pytest
 
 from quadfail_controller import ddpg_policy
-from quadfail_controller.base import Observation, Target
+from quadfail_controller.base import Observation
+from quadfail_core.target import Target
 from quadfail_controller.ddpg_policy import DDPGController
 from quadfail_controller.dp import kernels
 from quadfail_controller.dp.policy import DPController
 from quadfail_controller.position_hold import NO_HOLD, PositionHold
 from quadfail_eval.runner import run_scenario
-from quadfail_eval.scenario import load_scenario
-from quadfail_fault.faults import RotorFault
-from quadfail_sim.params import load_vehicle
+from quadfail_core.scenario import load_scenario
+from quadfail_core.faults import RotorFault
+from quadfail_core.vehicle import load_vehicle
 from quadfail_sim.simulator import BatchSimulator
-from quadfail_sim.state import XN, YN, ZN
+from quadfail_core.state import XN, YN, ZN
 
 CONTROLLERS = {"dp": DPController, "ddpg": DDPGController}
 

@@ -5,7 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from quadfail_controller.base import Observation, Target, available_controllers, make_controller
+from quadfail_controller.base import Observation
+from quadfail_controller.registry import available_controllers, make_controller
+from quadfail_core.target import Target
 from quadfail_controller.baseline import BaselineController
 from quadfail_controller.relaxed_hover.design import design_attitude, discrete_closed_loop
 from quadfail_controller.relaxed_hover.equilibrium import EquilibriumError, solve_equilibrium
@@ -13,13 +15,13 @@ from quadfail_controller.relaxed_hover.lqr import care, lqr_gain
 from quadfail_controller.relaxed_hover.model import RotationalModel
 from quadfail_controller.relaxed_hover.policy import RelaxedHoverController
 from quadfail_eval.runner import run_scenario
-from quadfail_eval.scenario import load_scenario
-from quadfail_fault.faults import RotorFault
+from quadfail_core.scenario import load_scenario
+from quadfail_core.faults import RotorFault
 from quadfail_sim.dynamics import derivative, pack_vehicle, rotation_body_to_ned
-from quadfail_sim.params import load_vehicle
+from quadfail_core.vehicle import load_vehicle
 from quadfail_sim.simulator import GROUND, BatchSimulator
-from quadfail_sim.state import XN, YN, ZN
-from quadfail_sim.wire import observation_from_state
+from quadfail_core.state import XN, YN, ZN
+from quadfail_core.wire import observation_from_state
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,8 @@ from rosbags.typesys import Stores, get_typestore
 from quadfail_bag.flight_record import NotABagError, load_flight_record
 from quadfail_bag.report import report
 from quadfail_bag.resim import resim
-from quadfail_controller.base import REGISTRY, Controller, register
+from quadfail_controller.base import Controller
+from quadfail_controller.registry import available_controllers, register
 from quadfail_ros.bringup import fly
 
 SCENARIO = """
@@ -27,7 +28,7 @@ transient_s: 2
 """
 
 
-if "test_hover_speed" not in REGISTRY:
+if "test_hover_speed" not in available_controllers():
     @register("test_hover_speed")
     class HoverSpeed(Controller):
         """Every rotor at the four-rotor hover speed, whatever happens: a counterfactual that drifts."""

@@ -9,9 +9,9 @@ import yaml
 
 from quadfail_cli.main import main as quadfail
 from quadfail_eval.runner import run_scenario
-from quadfail_eval.scenario import load_scenario, scenario_from_dict
-from quadfail_sim.config import ConfigError
-from quadfail_sim.paths import scenarios_dir
+from quadfail_core.scenario import load_scenario, scenario_from_dict
+from quadfail_core.errors import ConfigError
+from quadfail_core.paths import scenarios_dir
 
 SHIPPED = sorted(str(p.relative_to(scenarios_dir())) for p in scenarios_dir().rglob("*.yaml"))
 

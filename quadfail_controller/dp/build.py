@@ -30,14 +30,15 @@ import numpy as np
 from tqdm import tqdm
 
 from quadfail_controller.dp import kernels
+from quadfail_controller.dp.law import law_params
 from quadfail_controller.dp.frame import (
     CANONICAL_ROTOR, RotorFrame, climb_rate, own_frame, reduced_attitude, state_from_reduced, symmetry_transform,
 )
 from quadfail_controller.position_hold import NO_HOLD, PositionHold
 from quadfail_controller.reward import AltitudeRateReward, SwitchedReward
-from quadfail_sim.params import Vehicle
+from quadfail_core.vehicle import Vehicle
 from quadfail_sim.simulator import BatchSimulator
-from quadfail_sim.state import N_STATES, P, Q, R, ZN
+from quadfail_core.state import N_STATES, P, Q, R, ZN
 
 CHUNK = 100_000  # plant runs per BatchSimulator call (memory, progress)
 REWARDS = ("ours", "altitude_rate", "switched")
@@ -136,27 +137,6 @@ class Grid:
         kernels.cell_weights(np.ascontiguousarray(points, dtype=float), self.nodes, self.starts, self.counts,
                              self.strides, base, frac)
         return base, frac
-
-
-def law_params(vehicle: Vehicle, target_altitude_m: float = 0.0, frames: dict[int, RotorFrame] | None = None,
-               min_vertical: float = 0.5, target_xy_m: tuple[float, float] = (0.0, 0.0),
-               hold: PositionHold = NO_HOLD) -> np.ndarray:
-    """The packed parameter vector of `kernels.dp_law` (frames: physical failed rotor -> frame; hold: the
-    position loop, off by default: the build never uses it)."""
-    p = np.zeros(kernels.N_LAW)
-    p[kernels.MASS], p[kernels.GRAVITY] = vehicle.mass_kg, vehicle.gravity_mps2
-    p[kernels.THRUST_CONST], p[kernels.THRUST_MAX] = vehicle.thrust_constant, vehicle.max_rotor_thrust_n
-    p[kernels.SPEED_MIN], p[kernels.SPEED_MAX] = vehicle.rotor_speed_min_radps, vehicle.rotor_speed_max_radps
-    p[kernels.MIN_VERTICAL], p[kernels.TARGET_ALTITUDE] = min_vertical, target_altitude_m
-    p[kernels.TARGET_X], p[kernels.TARGET_Y] = target_xy_m
-    p[kernels.HOLD_KP], p[kernels.HOLD_KD] = hold.kp, hold.kd
-    p[kernels.HOLD_MAX_ACCEL] = hold.max_accel_mps2(vehicle.gravity_mps2)
-    for rotor, frame in (frames or {}).items():
-        f = kernels.FRAMES + (rotor - 1) * kernels.FRAME_SIZE
-        p[f], p[f + 1] = 1.0, frame.det
-        p[f + 2:f + 11] = frame.matrix.ravel()
-        p[f + 11:f + 15] = frame.roles
-    return p
 
 
 def table_frame(vehicle: Vehicle, rotor: int) -> tuple[RotorFrame, bool]:
@@ -364,7 +344,7 @@ def build_table(vehicle: Vehicle, rotor: int = CANONICAL_ROTOR, config: BuildCon
                 progress: bool = True):
     """Build the attitude and altitude tables for `vehicle` without `rotor`; returns a `Table`."""
     from quadfail_controller.dp.table import FORMAT, FORMAT_VERSION, Table, vehicle_parameters
-    from quadfail_eval import software_version
+    from quadfail_core.version import software_version
 
     if config.reward not in REWARDS:
         raise ValueError(f"unknown reward {config.reward!r}; choose one of {', '.join(REWARDS)}")

@@ -26,8 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadfail_sim.params import Vehicle
-from quadfail_sim.state import P, PHI, PSI, Q, R, THETA, U, V, W, ZN
+from quadfail_core.vehicle import Vehicle
+from quadfail_core.state import P, PHI, PSI, Q, R, THETA, U, V, W, ZN
 
 CANONICAL_ROTOR = 4  # the table's frame: rotor 4 lost, rotors 1 and 2 beside it, rotor 3 opposite
 _CANDIDATES = (np.diag([1.0, 1.0, 1.0]), np.diag([-1.0, -1.0, 1.0]), np.diag([-1.0, 1.0, 1.0]),

@@ -21,21 +21,22 @@ from pathlib import Path
 
 import numpy as np
 
-from quadfail_controller.base import Controller, Observation, Target, register
+from quadfail_controller.base import Controller, Observation
+from quadfail_core.target import Target
 from quadfail_controller.baseline import BaselineController, spin_up_weak_rotors
 from quadfail_controller.dp import kernels
-from quadfail_controller.dp.build import law_params
+from quadfail_controller.dp.law import law_params
 from quadfail_controller.dp.frame import own_frame, symmetry_transform
 from quadfail_controller.dp.table import Table, TableError, load_table
 from quadfail_controller.position_hold import PositionHold
-from quadfail_sim.params import Vehicle
+from quadfail_core.vehicle import Vehicle
 
 TABLE_ENV = "QUADFAIL_DP_TABLE"  # a table path that overrides the shipped one
 LOST_BELOW = 0.5  # effectiveness under which a rotor counts as lost
 
 
 def tables_dir() -> Path:
-    from quadfail_sim.paths import share_dir
+    from quadfail_core.paths import share_dir
 
     return share_dir() / "models" / "dp"
 
@@ -63,8 +64,9 @@ def rotor_frames(table: Table, vehicle: Vehicle) -> dict:
     return frames
 
 
-@register("dp")
 class DPController(Controller):
+    name = "dp"
+
     def __init__(self, vehicle: Vehicle, target: Target, table: str | Path | Table | None = None,
                  hold: PositionHold = PositionHold()):
         super().__init__(vehicle, target)

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quadfail_sim.params import Vehicle
+from quadfail_core.vehicle import Vehicle
 
 FORMAT = "quadfail-dp-table"
 FORMAT_VERSION = 1

@@ -6,7 +6,5 @@ relaxed hover, control: reduced attitude / linearisation / LQR / translational);
 (R1)-(R3) are ours. Everything is derived in FRD body and NED world axes.
 
 model.py the rotational dynamics from the vehicle file; equilibrium.py the relaxed hover with one rotor
-lost; lqr.py the Riccati solver; design.py linearisation and gains; policy.py the registered controller.
+lost; lqr.py the Riccati solver; design.py linearisation and gains; policy.py the controller.
 """
-
-from quadfail_controller.relaxed_hover.policy import RelaxedHoverController  # noqa: F401  (registers "relaxed-hover")

@@ -36,7 +36,7 @@ import numpy as np
 from quadfail_controller.relaxed_hover.equilibrium import Equilibrium, solve_equilibrium
 from quadfail_controller.relaxed_hover.lqr import lqr_gain, zero_order_hold
 from quadfail_controller.relaxed_hover.model import RotationalModel
-from quadfail_sim.params import Vehicle
+from quadfail_core.vehicle import Vehicle
 
 N_ATT = 5  # p, q, r, n_x, n_y
 N_INPUT = 2

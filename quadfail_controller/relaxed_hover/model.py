@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadfail_sim.params import Vehicle
+from quadfail_core.vehicle import Vehicle
 from quadfail_sim.thrust import thrust_coefficients
 
 

@@ -53,12 +53,13 @@ import math
 import numpy as np
 from numba import njit
 
-from quadfail_controller.base import Controller, Observation, Target, register
+from quadfail_controller.base import Controller, Observation
+from quadfail_core.target import Target
 from quadfail_controller.baseline import BaselineController, spin_up_weak_rotors
 from quadfail_controller.relaxed_hover.design import AttitudeDesign, RelaxedHoverDesign, design_attitude
 from quadfail_controller.relaxed_hover.equilibrium import EquilibriumError
 from quadfail_controller.relaxed_hover.model import RotationalModel
-from quadfail_sim.params import Vehicle
+from quadfail_core.vehicle import Vehicle
 
 LOST_BELOW = 0.5  # effectiveness under which a rotor counts as lost (as dp)
 COLLECTIVE_MIN = 0.3  # never ask for less than 30 % of the hover thrust: the rotors cannot pull down
@@ -208,9 +209,10 @@ def _relaxed_hover_batch(states, integrals, period, failed, eff, p, rotor_params
             _relaxed_hover_law(states[k], integrals[k], period, failed[k], eff[k], p, rotor_params[failed[k]], out[k])
 
 
-@register("relaxed-hover")
 class RelaxedHoverController(Controller):
     """Relaxed hover after the loss of any one rotor; the nominal baseline while all four are healthy."""
+    name = "relaxed-hover"
+
 
     def __init__(self, vehicle: Vehicle, target: Target, design: RelaxedHoverDesign = RelaxedHoverDesign(),
                  assumed_failed_rotor: int = 4):

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadfail_sim.state import N_ROTORS
+from quadfail_core.state import N_ROTORS
 
 
 @dataclass(frozen=True)

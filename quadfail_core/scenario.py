@@ -13,11 +13,13 @@ from typing import Any
 import numpy as np
 import yaml
 
-from quadfail_controller.base import Target
-from quadfail_fault.faults import FaultSchedule, RotorFault
-from quadfail_sim.config import ConfigError, Fields
-from quadfail_sim.paths import scenarios_dir
-from quadfail_sim.state import INDEX, N_ROTORS, N_STATES, STATE_NAMES
+from quadfail_core.target import Target
+from quadfail_core.faults import FaultSchedule, RotorFault
+from quadfail_core.errors import ConfigError
+from quadfail_core.fields import Fields
+from quadfail_core.paths import scenarios_dir
+from quadfail_core.vehicle import Vehicle, load_vehicle
+from quadfail_core.state import INDEX, N_ROTORS, N_STATES, STATE_NAMES
 
 _TOP_KEYS = {
     "name", "description", "vehicle", "controller", "controller_knows_fault", "duration_s", "control_rate_hz",
@@ -225,3 +227,20 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
     return scenario_from_dict(data, str(path))
+
+
+def controller_vehicle(scenario: Scenario) -> Vehicle:
+    """The vehicle as the controller and the detector model it: the vehicle file."""
+    overrides = {"thrust_model": scenario.thrust_model} if scenario.thrust_model else {}
+    return load_vehicle(scenario.vehicle, **overrides)
+
+
+def plant_vehicle(scenario: Scenario) -> Vehicle:
+    """The plant: the vehicle file with the scenario's mass and inertia mismatch (`plant_scale`)."""
+    model = controller_vehicle(scenario)
+    if scenario.plant_mass_scale == 1.0 and scenario.plant_inertia_scale == 1.0:
+        return model
+    j = scenario.plant_inertia_scale
+    return replace(model, mass_kg=model.mass_kg * scenario.plant_mass_scale, inertia_xx=model.inertia_xx * j,
+                   inertia_yy=model.inertia_yy * j, inertia_zz=model.inertia_zz * j, inertia_xz=model.inertia_xz * j,
+                   name=f"{model.name} (mass x{scenario.plant_mass_scale:g}, inertia x{j:g})")

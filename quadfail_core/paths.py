@@ -3,7 +3,7 @@
 ``share_dir()`` tries, in this order, and returns the first that applies:
 
 1. ``$QUADFAIL_SHARE`` if set: an explicit override (it must be a directory).
-2. The source checkout: the folder above the ``quadfail_sim`` package, when it
+2. The source checkout: the folder above the ``quadfail_core`` package, when it
    holds ``package.xml`` and ``config/``. This module is imported from there
    when running in the repo, after ``pip install -e .`` (``make venv``) and
    after ``colcon build --symlink-install``. It is checked *before* the ament

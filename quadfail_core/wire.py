@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from quadfail_sim.state import N_STATES
+from quadfail_core.state import N_STATES
 
 
 def quaternion_from_euler(phi, theta, psi):

@@ -1,6 +1,6 @@
 """Gymnasium environments: one quadcopter (`QuadFailEnv`) or N at once (`QuadFailVectorEnv`).
 
-`import quadfail_sim.env` registers the id `QuadFail-v0`, so after it `gymnasium.make("QuadFail-v0",
+`import quadfail_controller.env` registers the id `QuadFail-v0`, so after it `gymnasium.make("QuadFail-v0",
 **kwargs)` builds a `QuadFailEnv` and `gymnasium.make_vec("QuadFail-v0", num_envs=N, **kwargs)` a
 `QuadFailVectorEnv` (its `vector_entry_point`; pass `vectorization_mode="sync"` for gymnasium's
 SyncVectorEnv of single envs instead).
@@ -10,7 +10,7 @@ One step is one control period: the action, four rotor-speed commands [rad/s], i
 first control step at or after their time (`FaultSchedule`), per vehicle on its own episode clock.
 
 Spaces
-  observation  Box float64, the 12 measured states in the paper's order (`quadfail_sim.state`), as a
+  observation  Box float64, the 12 measured states in the paper's order (`quadfail_core.state`), as a
                controller receives them from the wire (`wire.observation_from_state`: Euler angles
                after the quaternion round trip), plus Gaussian noise of `observation_noise_std`;
                bounds -inf..inf (gymnasium's checker warns about that: the states have no physical
@@ -59,13 +59,13 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from quadfail_controller.base import Target
+from quadfail_core.target import Target
 from quadfail_controller.reward import Reward, get_reward
-from quadfail_fault.faults import FaultSchedule, RotorFault
-from quadfail_sim.params import Vehicle, load_vehicle
+from quadfail_core.faults import FaultSchedule, RotorFault
+from quadfail_core.vehicle import Vehicle, load_vehicle
 from quadfail_sim.simulator import DEFAULT_STEP_S, FLYING, TERMINATION_NAMES, BatchSimulator
-from quadfail_sim.state import INDEX, N_ROTORS, N_STATES, PSI, STATE_NAMES, XN, YN, ZN, altitude
-from quadfail_sim.wire import observation_from_state
+from quadfail_core.state import INDEX, N_ROTORS, N_STATES, PSI, STATE_NAMES, XN, YN, ZN, altitude
+from quadfail_core.wire import observation_from_state
 
 ENV_ID = "QuadFail-v0"
 DEFAULT_FAULTS = (RotorFault(rotor=4, time_s=0.0, effectiveness=0.0),)  # the paper's case
@@ -379,5 +379,5 @@ class QuadFailVectorEnv(_BatchView, VectorEnv):
 
 
 if ENV_ID not in gymnasium.registry:
-    gymnasium.register(id=ENV_ID, entry_point="quadfail_sim.env:QuadFailEnv",
-                       vector_entry_point="quadfail_sim.env:QuadFailVectorEnv")
+    gymnasium.register(id=ENV_ID, entry_point="quadfail_controller.env:QuadFailEnv",
+                       vector_entry_point="quadfail_controller.env:QuadFailVectorEnv")

@@ -5,10 +5,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-
-class ConfigError(ValueError):
-    """A vehicle or scenario file is wrong; the message names the file and the field."""
-
+from quadfail_core.errors import ConfigError
 
 
 class Fields:

@@ -10,8 +10,9 @@ from typing import Any
 import numpy as np
 import yaml
 
-from quadfail_sim.config import ConfigError, Fields
-from quadfail_sim.paths import vehicles_dir
+from quadfail_core.errors import ConfigError
+from quadfail_core.fields import Fields
+from quadfail_core.paths import vehicles_dir
 
 THRUST_MODELS = ("blade_element", "quadratic")
 

@@ -1,0 +1,30 @@
+"""The graph's topics as a bag records them: message type and the QoS stored in metadata.yaml."""
+
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from quadfail_bag.writer import QosProfile
+from quadfail_ros import topics
+
+# Topics known up front (type, QoS as offered); anything else is found by discovery.
+KNOWN = {
+    topics.STATE: ("nav_msgs/msg/Odometry", topics.LOCKSTEP_QOS),
+    topics.ROTOR_CMD: ("std_msgs/msg/Float64MultiArray", topics.LOCKSTEP_QOS),
+    topics.ROTOR_HEALTH: ("std_msgs/msg/Float64MultiArray", topics.LOCKSTEP_QOS),
+    topics.CLOCK: ("rosgraph_msgs/msg/Clock", topics.LOCKSTEP_QOS),
+    topics.ROTOR_STATE: ("sensor_msgs/msg/JointState", topics.MONITOR_QOS),
+    topics.DIAGNOSTICS: ("diagnostic_msgs/msg/DiagnosticArray", topics.MONITOR_QOS),
+    topics.FAULT_DETECTION: ("std_msgs/msg/Float64MultiArray", topics.MONITOR_QOS),
+    "/parameter_events": ("rcl_interfaces/msg/ParameterEvent",
+                          QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)),
+    "/rosout": ("rcl_interfaces/msg/Log", QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                                                      durability=DurabilityPolicy.TRANSIENT_LOCAL)),
+}
+
+
+def bag_qos(qos: QoSProfile) -> QosProfile:
+    return QosProfile(
+        history="keep_all" if qos.history == HistoryPolicy.KEEP_ALL else "keep_last", depth=qos.depth,
+        reliability="best_effort" if qos.reliability == ReliabilityPolicy.BEST_EFFORT else "reliable",
+        durability="transient_local" if qos.durability == DurabilityPolicy.TRANSIENT_LOCAL else "volatile")
