@@ -14,11 +14,8 @@ import yaml
 from mcap.reader import make_reader
 from rclpy.serialization import deserialize_message
 
+from quadfail_bag.reader import NotABagError
 from quadfail_ros import convert, topics
-
-
-class NotABagError(ValueError):
-    pass
 
 
 @dataclass

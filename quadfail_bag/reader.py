@@ -20,12 +20,13 @@ from mcap.records import (Attachment, Channel, Chunk, DataEnd, Footer, Header, M
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from quadfail_bag.writer import QosProfile
+from quadfail_core.errors import UserError
 
 ROS2_PROFILE = "ros2"
 METADATA_FILE = "metadata.yaml"
 
 
-class NotABagError(ValueError):
+class NotABagError(UserError, ValueError):
     """The path is not a rosbag2 MCAP bag (what it is instead is in the message)."""
 
 

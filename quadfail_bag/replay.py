@@ -27,12 +27,18 @@ import time
 from dataclasses import dataclass
 from typing import Callable, Iterator, Sequence
 
+from quadfail_core.errors import UserError
+
 CLOCK_TOPIC = "/clock"
 MIN_LOOP_SPAN_S = 0.01  # a looped slice whose messages share one time still takes this long per pass
 NS = 1_000_000_000
 
 
 # --- the core, without ROS -------------------------------------------------------------------
+
+class PlaybackError(UserError, ValueError):
+    """A playback request the bag cannot serve (a bad rate or slice, a topic it lacks)."""
+
 
 @dataclass(frozen=True)
 class PlayOptions:
@@ -45,11 +51,11 @@ class PlayOptions:
 
     def check(self) -> None:
         if not self.rate > 0:
-            raise ValueError(f"rate must be > 0, got {self.rate}")
+            raise PlaybackError(f"rate must be > 0, got {self.rate}")
         if self.start_s < 0:
-            raise ValueError(f"start must be >= 0 s, got {self.start_s}")
+            raise PlaybackError(f"start must be >= 0 s, got {self.start_s}")
         if self.duration_s is not None and not self.duration_s > 0:
-            raise ValueError(f"duration must be > 0 s, got {self.duration_s}")
+            raise PlaybackError(f"duration must be > 0 s, got {self.duration_s}")
 
 
 @dataclass
@@ -63,10 +69,10 @@ class Plan:
 
 
 def played_topics(recorded: Sequence[str], opts: PlayOptions) -> list[str]:
-    """The recorded topics that play under opts; ValueError names a requested topic the bag lacks."""
+    """The recorded topics that play under opts; PlaybackError names a requested topic the bag lacks."""
     missing = [t for t in opts.topics if t not in recorded]
     if missing:
-        raise ValueError(f"not in the bag: {', '.join(missing)} (it has {', '.join(recorded)})")
+        raise PlaybackError(f"not in the bag: {', '.join(missing)} (it has {', '.join(recorded)})")
     chosen = [t for t in recorded if (not opts.topics or t in opts.topics) and t != CLOCK_TOPIC]
     if opts.clock and CLOCK_TOPIC in recorded:
         chosen.append(CLOCK_TOPIC)

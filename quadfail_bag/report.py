@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from quadfail_bag.flight_record import FlightRecord, load_flight_record
+from quadfail_bag.reader import NotABagError
 from quadfail_eval.metrics import MetricsAccumulator
 from quadfail_eval.runner import EvalResult, Trace
 from quadfail_core.scenario import plant_vehicle
@@ -37,7 +38,7 @@ def flight_result(record: FlightRecord) -> EvalResult:
                                  [float(final.get("touchdown_speed_mps", "nan"))], [int(final.get("saturated_periods", 0))])
     n = min(len(state), len(record.rotor_speed), len(record.command))
     if n == 0:
-        raise ValueError(f"{record.bag}: nothing to plot: {len(state)} states, {len(record.rotor_speed)} rotor states, "
+        raise NotABagError(f"{record.bag}: nothing to plot: {len(state)} states, {len(record.rotor_speed)} rotor states, "
                          f"{len(record.command)} commands recorded")
     trace = Trace(np.array([0]), record.state_time_s[:n], state[:n, None], record.rotor_speed[:n, None],
                   record.command[:n, None])

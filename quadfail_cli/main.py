@@ -6,7 +6,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from quadfail_core.errors import ConfigError
+from quadfail_core.errors import UserError
+
+# Errors a user fixes by changing a path: reported in one line like a UserError.
+PATH_ERRORS = (FileNotFoundError, FileExistsError, IsADirectoryError, NotADirectoryError, PermissionError)
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
@@ -108,30 +111,21 @@ def cmd_bag_detect(args: argparse.Namespace) -> int:
 
 
 def cmd_bag_recover(args: argparse.Namespace) -> int:
-    from quadfail_bag.reader import NotABagError
     from quadfail_bag.recover import recover
 
-    try:
-        report = recover(args.bag)
-    except NotABagError as exc:
-        print(f"quadfail bag recover: error: {exc}", file=sys.stderr)
-        return 2
-    print(report.describe())
+    print(recover(args.bag).describe())
     return 0
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from quadfail_bag.reader import NotABagError, load_bag
+    from quadfail_bag.reader import load_bag
     from quadfail_bag.replay import PlayOptions, main as replay_main, make_plan
 
-    try:  # refuse a bad bag or slice here, before starting ROS
-        opts = PlayOptions(rate=1.0 if args.rate is None else args.rate, topics=tuple(args.topics or ()),
-                           clock=bool(args.clock), start_s=args.start or 0.0, duration_s=args.duration)
-        bag = load_bag(args.bag)
-        plan = make_plan(bag.messages, bag.start_ns, opts, list(bag.topics))
-    except (NotABagError, ValueError) as exc:
-        print(f"quadfail replay: error: {exc}", file=sys.stderr)
-        return 2
+    # refuse a bad bag or slice here, before starting ROS
+    opts = PlayOptions(rate=1.0 if args.rate is None else args.rate, topics=tuple(args.topics or ()),
+                       clock=bool(args.clock), start_s=args.start or 0.0, duration_s=args.duration)
+    bag = load_bag(args.bag)
+    plan = make_plan(bag.messages, bag.start_ns, opts, list(bag.topics))
     if not plan.items:
         print("quadfail replay: nothing to play in that slice", file=sys.stderr)
     argv = ["quadfail replay", args.bag]
@@ -353,9 +347,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         return args.func(args)
-    except (ConfigError, KeyError, FileExistsError, ValueError) as exc:
-        message = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
-        print(f"quadfail {args.command}: error: {message}", file=sys.stderr)
+    except (UserError, *PATH_ERRORS) as exc:  # anything else is a bug: its traceback stays
+        print(f"quadfail {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"quadfail {args.command}: interrupted", file=sys.stderr)

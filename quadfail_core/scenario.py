@@ -71,8 +71,16 @@ class Scenario:
     def schedule(self) -> FaultSchedule:
         return FaultSchedule(self.faults)
 
-    def with_overrides(self, **changes: Any) -> "Scenario":
-        return replace(self, **{k: v for k, v in changes.items() if v is not None})
+    def with_overrides(self, **changes: Any) -> Scenario:
+        """A copy with the given fields changed (None: unchanged); runs and duration are checked as in a file."""
+        changed = replace(self, **{k: v for k, v in changes.items() if v is not None})
+        if isinstance(changed.runs, bool) or not isinstance(changed.runs, int) or changed.runs < 1:
+            raise ConfigError(f"{self.source}: runs must be a positive integer, got {changed.runs!r}")
+        periods = changed.duration_s * changed.control_rate_hz
+        if not changed.duration_s > 0.0 or abs(periods - round(periods)) > 1e-6:
+            raise ConfigError(f"{self.source}: duration must be a positive whole number of control periods "
+                              f"(1/{changed.control_rate_hz:g} s), got {changed.duration_s}")
+        return changed
 
     def initial_states(self) -> np.ndarray:
         """(runs, 12): the initial state of every run, randomised per run from (seed, run index).

@@ -90,12 +90,13 @@ class FlightResult:
 
 def fly(scenario_name: str, controller: str | None = None, realtime: bool = False, run_dir: Path | None = None,
         timeout_s: float | None = None, extra: dict | None = None, echo=print, record: bool = True) -> FlightResult:
-    from quadfail_controller.registry import available_controllers
+    from quadfail_controller.registry import UnknownControllerError, available_controllers
 
     scenario_path = str(resolve_scenario_path(scenario_name).resolve())
     sc = load_scenario(scenario_path)
     if (controller or sc.controller) not in available_controllers():
-        raise KeyError(f"unknown controller {controller or sc.controller!r}; available: {', '.join(available_controllers())}")
+        raise UnknownControllerError(f"unknown controller {controller or sc.controller!r}; available: "
+                                     f"{', '.join(available_controllers())}")
     if run_dir is None:
         run_dir = Path("bags") / f"{sc.name}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
     run_dir.mkdir(parents=True, exist_ok=True)

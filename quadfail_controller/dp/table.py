@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from quadfail_core.errors import UserError
 from quadfail_core.vehicle import Vehicle
 
 FORMAT = "quadfail-dp-table"
@@ -31,7 +32,7 @@ ATTITUDE_STATE = ("n_x", "n_y", "w_x", "w_y", "s")
 ALTITUDE_STATE = ("altitude_error_m", "climb_rate_mps")
 
 
-class TableError(ValueError):
+class TableError(UserError, ValueError):
     """A DP table that cannot be used, and why."""
 
 

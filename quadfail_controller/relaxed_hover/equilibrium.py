@@ -44,9 +44,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadfail_controller.relaxed_hover.model import RotationalModel
+from quadfail_core.errors import UserError
 
 
-class EquilibriumError(RuntimeError):
+class EquilibriumError(UserError, RuntimeError):
     """No relaxed hover within the rotors' limits (e.g. the vehicle is too heavy for three rotors)."""
 
 
