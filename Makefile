@@ -2,7 +2,8 @@
 # explicitly; nothing needs `source`.
 #
 #   make venv   create .venv and install the pinned environment (idempotent)
-#   make test   run the test suite ($(TEST_CMD))
+#   make lint   ruff and mypy on the whole tree (config: ruff.toml, mypy.ini)
+#   make test   lint, then the test suite ($(TEST_CMD))
 #   make demo   fly the nominal scenario through the ROS 2 graph, recorded, into bags/demo/
 #   make clean  remove the venv and build outputs
 
@@ -17,7 +18,7 @@ STAMP  := $(VENV)/.installed
 TEST_CMD ?= $(VPY) -m pytest -q test
 DEMO_CMD ?= $(VENV)/bin/quadfail fly demo --out bags/demo
 
-.PHONY: all venv test demo clean constraints
+.PHONY: all venv lint test demo clean constraints
 
 all: test
 
@@ -39,7 +40,11 @@ $(STAMP): $(VENV)/pyvenv.cfg requirements.txt constraints.txt setup.py setup.cfg
 	$(PIP) install --no-deps --no-build-isolation --use-pep517 -c constraints.txt -e .
 	touch $@
 
-test: venv
+lint: venv
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/mypy
+
+test: lint
 	$(TEST_CMD)
 
 demo: venv
@@ -55,5 +60,5 @@ constraints: venv
 	touch $(STAMP)
 
 clean:
-	rm -rf $(VENV) build install log .pytest_cache *.egg-info bags/demo
+	rm -rf $(VENV) build install log .pytest_cache .mypy_cache .ruff_cache *.egg-info bags/demo
 	find . -name __pycache__ -type d -prune -not -path './.git/*' -exec rm -rf {} +

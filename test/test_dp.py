@@ -75,7 +75,7 @@ def test_small_table_converges(small_table):
         assert residuals[-1] < 1e-3 * residuals[0]
     assert small_table.meta["covers_rotors"] == [1, 2, 3, 4]
     assert small_table.meta["vehicle"]["name"] == "hummingbird"
-    assert small_table.meta["build"]["seconds"] > 0 and small_table.meta["build"]["source_sha256"]
+    assert small_table.meta["build"]["seconds"] > 0 and small_table.meta["build"]["software_version"]
 
 
 class ConstantSpeed(Controller):

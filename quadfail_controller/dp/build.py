@@ -325,21 +325,6 @@ def build_altitude(vehicle, frame, config: BuildConfig, spin: float, progress=Tr
     return grid, actions, policy, solution
 
 
-def source_digest() -> str:
-    """SHA-256 over the DP package's and the plant's source files: the code a table was built with."""
-    import hashlib
-    from pathlib import Path
-
-    import quadfail_sim
-
-    digest = hashlib.sha256()
-    here = Path(__file__).resolve().parent
-    for path in sorted(here.glob("*.py")) + sorted(Path(quadfail_sim.__file__).resolve().parent.glob("*.py")):
-        digest.update(path.name.encode())
-        digest.update(path.read_bytes())
-    return digest.hexdigest()
-
-
 def build_table(vehicle: Vehicle, rotor: int = CANONICAL_ROTOR, config: BuildConfig = BuildConfig(),
                 progress: bool = True):
     """Build the attitude and altitude tables for `vehicle` without `rotor`; returns a `Table`."""
@@ -383,7 +368,7 @@ def build_table(vehicle: Vehicle, rotor: int = CANONICAL_ROTOR, config: BuildCon
         "reward": {"name": config.reward, "ours": asdict(config.ours) if config.reward == "ours" else None},
         "config": config.to_dict(),
         "build": {"seconds": seconds, "utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-                  "software_version": software_version(), "source_sha256": source_digest()},
+                  "software_version": software_version()},
     }
     arrays = {
         "attitude_nodes": att_grid.nodes, "attitude_counts": att_grid.counts,
