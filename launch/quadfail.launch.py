@@ -7,13 +7,15 @@ It starts the same three nodes with the same parameters as `quadfail fly` (quadf
 test_package_layout checks it is installed.
 """
 
-from launch import LaunchDescription
+# LaunchDescription from its own module: as plain `launch`, ruff and mypy take this repo's launch/ folder for the
+# package (first-party, and without the name); `launch.launch_description` is where the package defines it.
 from launch.actions import DeclareLaunchArgument
+from launch.launch_description import LaunchDescription
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 
-def generate_launch_description():
+def generate_launch_description() -> LaunchDescription:
     scenario = LaunchConfiguration("scenario")
     controller = LaunchConfiguration("controller")
     mode = LaunchConfiguration("mode")
@@ -24,7 +26,8 @@ def generate_launch_description():
         DeclareLaunchArgument("controller", default_value="baseline", description="controller registry name"),
         DeclareLaunchArgument("mode", default_value="lockstep", description="lockstep or realtime"),
         DeclareLaunchArgument("use_rotor_health", default_value="true",
-                              description="the controller is told rotor health (the scenario's controller_knows_fault)"),
+                              description="the controller is told rotor health "
+                                          "(the scenario's controller_knows_fault)"),
         DeclareLaunchArgument("detector", default_value="false",
                               description="the controller's fault detector estimates rotor health (the scenario's "
                                           "detector; needs use_rotor_health false)"),

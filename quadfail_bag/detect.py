@@ -13,8 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from quadfail_bag.flight_record import load_flight_record
-from quadfail_core.scenario import controller_vehicle
-from quadfail_core.scenario import scenario_from_dict
+from quadfail_core.scenario import controller_vehicle, scenario_from_dict
 
 
 @dataclass(frozen=True)

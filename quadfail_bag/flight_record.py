@@ -72,6 +72,7 @@ def load_flight_record(bag: Path) -> FlightRecord:
             meta[record.name] = dict(record.metadata)
         for schema, channel, message in reader.iter_messages():
             if channel.topic not in classes:
+                assert schema is not None, f"{path}: channel {channel.topic} has no schema"  # rosbag2 writes one
                 classes[channel.topic] = _message_class(schema.name)
             msg = deserialize_message(message.data, classes[channel.topic])
             if channel.topic == topics.STATE:

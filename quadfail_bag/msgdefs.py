@@ -10,7 +10,7 @@ import json
 import os
 import re
 import sys
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 SEPARATOR = "=" * 80
@@ -73,7 +73,7 @@ def _dependencies(package: str, text: str) -> list[str]:
     return deps
 
 
-@lru_cache(maxsize=None)
+@cache
 def message_definition(type_name: str) -> str:
     """The ros2msg schema text: the type's .msg, then each dependency after a separator line."""
     package, name = _split(type_name)
@@ -93,7 +93,7 @@ def message_definition(type_name: str) -> str:
     return "\n".join(parts)
 
 
-@lru_cache(maxsize=None)
+@cache
 def type_hash(type_name: str) -> str:
     """The RIHS01 type hash rosidl generated for the type."""
     package, name = _split(type_name)

@@ -10,13 +10,13 @@ treated as the start of the torn tail.
 from __future__ import annotations
 
 import re
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator
 
 import yaml
 from mcap.exceptions import InvalidMagic
-from mcap.records import (Attachment, Channel, Chunk, DataEnd, Footer, Header, Message, Metadata, Schema)
+from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Header, McapRecord, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from quadfail_bag.writer import QosProfile
@@ -108,7 +108,7 @@ class Scan:
     schemas: dict[int, Schema] = field(default_factory=dict)
     channels: dict[int, Channel] = field(default_factory=dict)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         self.path = Path(self.path)
         self.file_bytes = self.path.stat().st_size
         with open(self.path, "rb") as f:
@@ -124,6 +124,7 @@ class Scan:
             stream = reader._stream  # its byte count marks the end of each record read whole
             it = reader.records
             footer_seen = False
+            record: McapRecord | ChunkContents
             while True:
                 try:
                     record = next(it)
@@ -262,7 +263,8 @@ def load_bag(bag: Path | str, topics: set[str] | None = None, require_complete: 
                 if channel.topic not in topic_info:
                     schema = scan.schemas.get(channel.schema_id)
                     topic_info[channel.topic] = TopicInfo(channel.topic, schema.name if schema else "",
-                                                          channel_qos(channel), channel.metadata.get("topic_type_hash", ""))
+                                                          channel_qos(channel),
+                                                          channel.metadata.get("topic_type_hash", ""))
                 topic_info[channel.topic].count += 1
                 start = msg.log_time if start is None else min(start, msg.log_time)
                 end = msg.log_time if end is None else max(end, msg.log_time)

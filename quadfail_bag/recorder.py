@@ -16,7 +16,7 @@ from pathlib import Path
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
 from quadfail_bag.topics import KNOWN, bag_qos
@@ -53,7 +53,7 @@ def stamp_ns(data: bytes) -> int:
 
 
 class RecorderNode(Node):
-    def __init__(self):
+    def __init__(self) -> None:
         super().__init__(NAME)  # sim time comes from the recorded /clock itself
         declare(self, PARAMS)
         self.finished, self.exit_code = False, 0
@@ -116,7 +116,8 @@ class RecorderNode(Node):
                 continue
             reliable = all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in offered)
             latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in offered)
-            qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+            qos = QoSProfile(depth=1000,
+                             reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
             try:
                 self._subscribe(topic, types[0], qos)
@@ -136,7 +137,7 @@ class RecorderNode(Node):
             counts = ", ".join(f"{t.name} {t.count}" for t in self.writer.topics.values())
             self.get_logger().info(f"bag closed: {self.writer.directory} ({counts})")
 
-    def destroy_node(self):
+    def destroy_node(self) -> None:
         self.close()
         return super().destroy_node()
 

@@ -15,6 +15,7 @@ A file that is already complete is left as it is; only a missing metadata.yaml i
 
 from __future__ import annotations
 
+import contextlib
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,8 +24,16 @@ from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
 from mcap.writer import CompressionType, Writer
 
-from quadfail_bag.reader import (METADATA_FILE, ChunkContents, NotABagError, Scan, bag_directory, channel_qos,
-                                 mcap_files, read_metadata_yaml)
+from quadfail_bag.reader import (
+    METADATA_FILE,
+    ChunkContents,
+    NotABagError,
+    Scan,
+    bag_directory,
+    channel_qos,
+    mcap_files,
+    read_metadata_yaml,
+)
 from quadfail_bag.writer import CHUNK_SIZE, QosProfile, Topic, write_metadata_yaml
 
 BROKEN_SUFFIX = ".broken"
@@ -87,7 +96,7 @@ def _free_name(path: Path) -> Path:
 class _Tally:
     """Topics and counts over the bag's files, as writer.Topic for write_metadata_yaml."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.topics: dict[str, Topic] = {}
         self.start_ns: int | None = None
         self.end_ns: int | None = None
@@ -146,25 +155,30 @@ def _rewrite(scan: Scan, out_path: Path, tally: _Tally, report: FileReport) -> N
         channel_ids: dict[int, int] = {}
         topic_of: dict[int, str] = {}
 
+        def started() -> Writer:
+            """The writer: Scan.records() yields the Header, which starts it, before any other record."""
+            assert writer is not None
+            return writer
+
         def schema(s: Schema) -> None:
             if s.id not in schema_ids:
-                schema_ids[s.id] = writer.register_schema(name=s.name, encoding=s.encoding, data=s.data)
+                schema_ids[s.id] = started().register_schema(name=s.name, encoding=s.encoding, data=s.data)
 
         def channel(c: Channel) -> None:
             if c.id not in channel_ids:
                 if c.schema_id and c.schema_id not in schema_ids:
                     schema(scan.schemas[c.schema_id])
-                channel_ids[c.id] = writer.register_channel(topic=c.topic, message_encoding=c.message_encoding,
-                                                            schema_id=schema_ids.get(c.schema_id, 0),
-                                                            metadata=dict(c.metadata))
+                channel_ids[c.id] = started().register_channel(topic=c.topic, message_encoding=c.message_encoding,
+                                                               schema_id=schema_ids.get(c.schema_id, 0),
+                                                               metadata=dict(c.metadata))
                 topic_of[c.id] = c.topic
                 tally.channel(c, scan.schemas)
 
         def message(m: Message) -> None:
             if m.channel_id not in channel_ids:
                 channel(scan.channels[m.channel_id])
-            writer.add_message(channel_id=channel_ids[m.channel_id], log_time=m.log_time, data=m.data,
-                               publish_time=m.publish_time, sequence=m.sequence)
+            started().add_message(channel_id=channel_ids[m.channel_id], log_time=m.log_time, data=m.data,
+                                  publish_time=m.publish_time, sequence=m.sequence)
             tally.message(topic_of[m.channel_id], m.log_time)
             report.messages += 1
 
@@ -184,20 +198,20 @@ def _rewrite(scan: Scan, out_path: Path, tally: _Tally, report: FileReport) -> N
             elif isinstance(record, ChunkContents):
                 for r in record.records:
                     copy_data_record(r)
-                writer.flush()  # one chunk for each original chunk
+                started().flush()  # one chunk for each original chunk
                 report.chunks += 1
             elif isinstance(record, (Schema, Channel, Message)):
                 copy_data_record(record)
             elif isinstance(record, Metadata):
-                writer.add_metadata(record.name, dict(record.metadata))
+                started().add_metadata(record.name, dict(record.metadata))
             elif isinstance(record, Attachment):
-                writer.add_attachment(create_time=record.create_time, log_time=record.log_time, name=record.name,
-                                      media_type=record.media_type, data=record.data)
+                started().add_attachment(create_time=record.create_time, log_time=record.log_time,
+                                         name=record.name, media_type=record.media_type, data=record.data)
         # Channels registered in a complete chunk that held no message of theirs are still topics.
         for c in scan.channels.values():
             channel(c)
         _check_encodings(scan)
-        writer.finish()
+        started().finish()
         out.flush()
         os.fsync(out.fileno())
 
@@ -216,10 +230,8 @@ def recover(bag: Path | str, echo=None) -> RecoverReport:
     bag_dir = bag_directory(bag)
     files = mcap_files(bag_dir)
     info = None
-    try:
+    with contextlib.suppress(NotABagError):  # a garbled metadata.yaml is replaced (and kept) below
         info = read_metadata_yaml(bag_dir)
-    except NotABagError:
-        pass  # a garbled metadata.yaml is replaced (and kept) below
     report = RecoverReport(bag_dir)
     tally = _Tally()
     for path in files:

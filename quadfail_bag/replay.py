@@ -24,10 +24,16 @@ import json
 import sys
 import threading
 import time
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import Callable, Iterator, Sequence
+from typing import TYPE_CHECKING
 
 from quadfail_core.errors import UserError
+
+if TYPE_CHECKING:
+    from rclpy.qos import QoSProfile
+
+    from quadfail_bag.writer import QosProfile
 
 CLOCK_TOPIC = "/clock"
 MIN_LOOP_SPAN_S = 0.01  # a looped slice whose messages share one time still takes this long per pass
@@ -79,7 +85,8 @@ def played_topics(recorded: Sequence[str], opts: PlayOptions) -> list[str]:
     return chosen
 
 
-def make_plan(messages: Sequence, bag_start_ns: int, opts: PlayOptions, recorded_topics: Sequence[str] | None = None) -> Plan:
+def make_plan(messages: Sequence, bag_start_ns: int, opts: PlayOptions,
+              recorded_topics: Sequence[str] | None = None) -> Plan:
     """messages: objects with .topic and .log_time_ns (reader.RecordedMessage), in any order; the plan
     plays the selected ones in log-time order (stable among equal times)."""
     opts.check()
@@ -91,10 +98,8 @@ def make_plan(messages: Sequence, bag_start_ns: int, opts: PlayOptions, recorded
     chosen = sorted((m for m in messages if m.topic in topics and m.log_time_ns >= origin
                      and (end is None or m.log_time_ns < end)), key=lambda m: m.log_time_ns)
     items = [((m.log_time_ns - origin) / NS / opts.rate, m) for m in chosen]
-    if opts.duration_s is not None:
-        span = opts.duration_s
-    else:
-        span = (chosen[-1].log_time_ns - origin) / NS if chosen else 0.0
+    last_s = (chosen[-1].log_time_ns - origin) / NS if chosen else 0.0
+    span = opts.duration_s if opts.duration_s is not None else last_s
     order = list(dict.fromkeys(m.topic for m in chosen))
     return Plan(items, max(span, MIN_LOOP_SPAN_S) / opts.rate, order)
 
@@ -170,7 +175,7 @@ def _params():
     )
 
 
-def ros_qos(profiles):
+def ros_qos(profiles: Sequence[QosProfile]) -> QoSProfile:
     """rclpy QoS from the bag's offered profiles (writer.QosProfile list); defaults where there are none."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -195,7 +200,7 @@ def _make_node_class():
     from quadfail_ros.params import declare, value
 
     class ReplayNode(Node):
-        def __init__(self):
+        def __init__(self) -> None:
             super().__init__(NAME)
             declare(self, _params())
             self.finished, self.exit_code = False, 0
@@ -228,7 +233,8 @@ def _make_node_class():
                 except (ImportError, AttributeError, ValueError) as exc:
                     log.warning(f"cannot play {topic} ({info.type_name}): {exc}")
             self.plan.items = [(t, m) for t, m in self.plan.items if m.topic in self.publishers_by_topic]
-            log.info(f"playing {bag.directory}: {len(self.plan)} messages on {', '.join(self.publishers_by_topic) or 'no topic'}"
+            log.info(f"playing {bag.directory}: {len(self.plan)} messages on "
+                     f"{', '.join(self.publishers_by_topic) or 'no topic'}"
                      f" at rate {self.opts.rate:g}{', looped' if self.opts.loop else ''}")
             self.thread = threading.Thread(target=self._play, name="replay", daemon=True)
             self.thread.start()
@@ -263,14 +269,14 @@ def _make_node_class():
                 if not self.stop.is_set():
                     self.get_logger().info(f"replayed {self.stats.published} messages in {self.stats.wall_s:.3f} s "
                                            f"(latest {self.stats.max_lag_s * 1e3:.1f} ms behind schedule at worst)")
-            except Exception as exc:  # noqa: BLE001 -- reported, and the process exits non-zero
+            except Exception as exc:  # reported, and the process exits non-zero
                 if not self.stop.is_set() and self.context.ok():  # (not Ctrl-C shutting rclpy down under us)
                     self.get_logger().error(f"replay failed: {type(exc).__name__}: {exc}")
                     self.exit_code = 1
             finally:
                 self.finished = True
 
-        def destroy_node(self):
+        def destroy_node(self) -> None:
             self.stop.set()
             if self.thread is not None:
                 self.thread.join(timeout=5.0)
@@ -337,7 +343,8 @@ def main(argv: list[str] | None = None) -> int:
                     duration_s=args.duration).check()
     except ValueError as exc:
         parser.error(str(exc))
-    return run_node(_make_node_class(), NAME, "quadfail replay: a bag back onto the graph", [prog, *node_argv(args, ros_args)])
+    return run_node(_make_node_class(), NAME, "quadfail replay: a bag back onto the graph",
+                    [prog, *node_argv(args, ros_args)])
 
 
 if __name__ == "__main__":

@@ -14,16 +14,16 @@ import numpy as np
 
 from quadfail_bag.flight_record import FlightRecord, load_flight_record
 from quadfail_bag.reader import NotABagError
+from quadfail_core.scenario import plant_vehicle, scenario_from_dict
+from quadfail_core.state import INDEX
 from quadfail_eval.metrics import MetricsAccumulator
 from quadfail_eval.runner import EvalResult, Trace
-from quadfail_core.scenario import plant_vehicle
-from quadfail_core.scenario import scenario_from_dict
 from quadfail_sim.simulator import FLYING, TERMINATION_NAMES
-from quadfail_core.state import INDEX
 
 
 def flight_result(record: FlightRecord) -> EvalResult:
-    scenario = scenario_from_dict(record.scenario_dict(), f"{record.bag} (recorded scenario)").with_overrides(runs=1)
+    scenario = scenario_from_dict(record.scenario_dict(),
+                                  f"{record.bag} (recorded scenario)").with_overrides(runs=1)
     state = record.state
     metrics = MetricsAccumulator(scenario, state[:1])
     period = scenario.control_period_s
@@ -35,11 +35,12 @@ def flight_result(record: FlightRecord) -> EvalResult:
     end = float(final.get("time_s", len(state) * period))
     metrics.update(end, state[-1:], np.array([code], dtype=np.int8))
     runs = metrics.finish_arrays([code], [float(final.get("touchdown_time_s", "nan"))],
-                                 [float(final.get("touchdown_speed_mps", "nan"))], [int(final.get("saturated_periods", 0))])
+                                 [float(final.get("touchdown_speed_mps", "nan"))],
+                                 [int(final.get("saturated_periods", 0))])
     n = min(len(state), len(record.rotor_speed), len(record.command))
     if n == 0:
-        raise NotABagError(f"{record.bag}: nothing to plot: {len(state)} states, {len(record.rotor_speed)} rotor states, "
-                         f"{len(record.command)} commands recorded")
+        raise NotABagError(f"{record.bag}: nothing to plot: {len(state)} states, "
+                           f"{len(record.rotor_speed)} rotor states, {len(record.command)} commands recorded")
     trace = Trace(np.array([0]), record.state_time_s[:n], state[:n, None], record.rotor_speed[:n, None],
                   record.command[:n, None])
     controller = record.controller + "".join(f" -> {to}" for _, _, to in record.switches)
@@ -65,7 +66,7 @@ def plot_comparison(results: list[EvalResult], records: list[FlightRecord], path
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(3, len(results), figsize=(6.5 * len(results), 9), squeeze=False, constrained_layout=True)
-    for col, (result, record) in enumerate(zip(results, records)):
+    for col, (result, record) in enumerate(zip(results, records, strict=True)):  # a result per record
         t, s = result.trace.time_s, result.trace.state[:, 0]
         start = s[0]
         panels = [(-s[:, INDEX["Zn"]], "altitude [m]"), (s[:, INDEX["R"]], "yaw rate R [rad/s]"),
@@ -75,7 +76,7 @@ def plot_comparison(results: list[EvalResult], records: list[FlightRecord], path
             ax = axes[row, col]
             ax.plot(t, values)
             ax.set(xlabel="time [s]", ylabel=label)
-            for time_s, mark in events(record, result.scenario.control_period_s):
+            for time_s, _mark in events(record, result.scenario.control_period_s):
                 ax.axvline(time_s, color="red", lw=0.8, ls="--")
             if row == 0:
                 ax.set_title(f"{record.bag.name}: {result.controller}", fontsize=9)
@@ -91,7 +92,7 @@ def report(bags: list[Path], out_dir: Path | None = None, echo=print) -> list[Ev
 
     records = [load_flight_record(b) for b in bags]
     results = [flight_result(r) for r in records]
-    for bag, record, result in zip(bags, records, results):
+    for bag, record, result in zip(bags, records, results, strict=True):  # one record and result per bag
         folder = Path(out_dir) if out_dir else Path(bag).parent
         echo(f"bag {bag} (software {record.software})")
         echo(format_table(result))

@@ -19,8 +19,8 @@ from rclpy.serialization import serialize_message
 from quadfail_bag.flight_record import FlightRecord, load_flight_record
 from quadfail_bag.topics import KNOWN, bag_qos
 from quadfail_bag.writer import BagWriter
-from quadfail_eval.runner import EvalResult, Period, run_scenario
 from quadfail_core.scenario import scenario_from_dict
+from quadfail_eval.runner import EvalResult, Period, run_scenario
 from quadfail_ros import convert, topics
 
 
@@ -65,10 +65,13 @@ def resim(bag: Path, controller: str | None = None, out: Path | None = None) -> 
             return
         ns = round(p.time_s * 1e9)
         writer.write(topics.CLOCK, serialize_message(convert.clock_msg(p.time_s)), ns)
-        writer.write(topics.ROTOR_HEALTH, serialize_message(convert.rotor_array_msg(p.health, "rotor_effectiveness")), ns)
+        writer.write(topics.ROTOR_HEALTH,
+                     serialize_message(convert.rotor_array_msg(p.health, "rotor_effectiveness")), ns)
         writer.write(topics.STATE, serialize_message(odometry), ns)
-        writer.write(topics.ROTOR_STATE, serialize_message(convert.rotor_state_msg(p.rotor_speed[0], p.health, p.time_s)), ns)
-        writer.write(topics.ROTOR_CMD, serialize_message(convert.rotor_array_msg(p.rotor_speed_cmd[0], "rotor_speed_radps")), ns)
+        writer.write(topics.ROTOR_STATE,
+                     serialize_message(convert.rotor_state_msg(p.rotor_speed[0], p.health, p.time_s)), ns)
+        writer.write(topics.ROTOR_CMD,
+                     serialize_message(convert.rotor_array_msg(p.rotor_speed_cmd[0], "rotor_speed_radps")), ns)
         if ns % 1_000_000_000 == 0:
             writer.flush_chunk()
 

@@ -58,13 +58,13 @@ class BagWriter:
     directory: Path
     topics: dict[str, Topic] = field(default_factory=dict)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         self.directory = Path(self.directory)
         if self.directory.exists() and any(self.directory.iterdir()):
             raise FileExistsError(f"{self.directory} exists and is not empty; a bag is never overwritten")
         self.directory.mkdir(parents=True, exist_ok=True)
         self.mcap_path = self.directory / f"{self.directory.name}_0.mcap"
-        self._stream = open(self.mcap_path, "wb")
+        self._stream = open(self.mcap_path, "wb")  # noqa: SIM115 -- open for the writer's life; close() closes it
         self._writer = Writer(self._stream, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
         self._writer.start(profile="ros2", library="quadfail")
         self._writer.flush()  # the header on disk now: a crash in the first chunk still leaves a bag start
@@ -96,7 +96,7 @@ class BagWriter:
         self.start_ns = log_time_ns if self.start_ns is None else min(self.start_ns, log_time_ns)
         self.end_ns = log_time_ns if self.end_ns is None else max(self.end_ns, log_time_ns)
 
-    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+    def add_metadata(self, name: str, data: dict[str, object]) -> None:
         """An MCAP metadata record (e.g. the scenario, the software version)."""
         self._writer.add_metadata(name, {k: str(v) for k, v in data.items()})
         self._writer.flush()

@@ -18,7 +18,7 @@ class RotorFault:
     time_s: float
     effectiveness: float = 0.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.rotor not in range(1, N_ROTORS + 1):
             raise ValueError(f"rotor must be 1..{N_ROTORS}, got {self.rotor}")
         if not 0.0 <= self.effectiveness <= 1.0:

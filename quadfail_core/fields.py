@@ -44,5 +44,5 @@ class Fields:
             raise self.error(key, f"must be at least {minimum}, got {value}")
         return value
 
-    def sub(self, key: str, allowed: set[str]) -> "Fields":
+    def sub(self, key: str, allowed: set[str]) -> Fields:
         return Fields(self.source, self.raw(key), self._join(self.where, key), allowed)

@@ -1,6 +1,6 @@
 """Scenario files (config/scenarios/**/*.yaml): what to fly, how often, and with which faults.
 
-The schema is documented in the README ("Scenario files"); every error names the file and the field.
+The schema is documented in docs/scenarios.md ("Schema"); every error names the file and the field.
 """
 
 from __future__ import annotations
@@ -13,13 +13,13 @@ from typing import Any
 import numpy as np
 import yaml
 
-from quadfail_core.target import Target
-from quadfail_core.faults import FaultSchedule, RotorFault
 from quadfail_core.errors import ConfigError
+from quadfail_core.faults import FaultSchedule, RotorFault
 from quadfail_core.fields import Fields
 from quadfail_core.paths import scenarios_dir
-from quadfail_core.vehicle import Vehicle, load_vehicle
 from quadfail_core.state import INDEX, N_ROTORS, N_STATES, STATE_NAMES
+from quadfail_core.target import Target
+from quadfail_core.vehicle import Vehicle, load_vehicle
 
 _TOP_KEYS = {
     "name", "description", "vehicle", "controller", "controller_knows_fault", "duration_s", "control_rate_hz",
@@ -171,7 +171,8 @@ def scenario_from_dict(data: Any, source: str = "<scenario>") -> Scenario:
         rand_fields = top.sub("randomize", _STATE_KEYS)
         for key, value in rand_fields.data.items():
             if (not isinstance(value, list) or len(value) != 2
-                    or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)
+                    or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                               for v in value)
                     or value[0] > value[1]):
                 raise rand_fields.error(key, f"must be a range [low, high] of finite numbers, got {value!r}")
             randomize[key] = (float(value[0]), float(value[1]))

@@ -36,7 +36,8 @@ def observation_from_state(state: np.ndarray) -> np.ndarray:
     """(N, 12) state as a controller receives it from an Odometry message (angles via the quaternion)."""
     state = np.asarray(state, dtype=float).reshape(-1, N_STATES)
     obs = state.copy()
-    obs[:, 6], obs[:, 7], obs[:, 8] = euler_from_quaternion(*quaternion_from_euler(state[:, 6], state[:, 7], state[:, 8]))
+    obs[:, 6], obs[:, 7], obs[:, 8] = euler_from_quaternion(
+        *quaternion_from_euler(state[:, 6], state[:, 7], state[:, 8]))
     return obs
 
 

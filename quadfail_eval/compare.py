@@ -25,11 +25,11 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from quadfail_eval.metrics import RunMetrics
-from quadfail_eval.runner import EvalResult, run_scenario
-from quadfail_core.scenario import load_scenario
 from quadfail_core.errors import ConfigError
 from quadfail_core.paths import config_dir, scenarios_dir
+from quadfail_core.scenario import load_scenario
+from quadfail_eval.metrics import RunMetrics
+from quadfail_eval.runner import EvalResult, run_scenario
 
 SUITE_KEYS = {"name", "description", "controllers", "groups", "run_limits", "duration_limits"}
 
@@ -86,7 +86,8 @@ def resolve_suite_path(name_or_path: str | Path) -> Path:
     shipped = config_dir() / "compare" / f"{name_or_path}.yaml"
     if shipped.exists():
         return shipped
-    raise ConfigError(f"no comparison suite {str(name_or_path)!r}: not a file, and not under {config_dir() / 'compare'}")
+    raise ConfigError(f"no comparison suite {str(name_or_path)!r}: not a file, "
+                      f"and not under {config_dir() / 'compare'}")
 
 
 def load_suite(name_or_path: str | Path) -> Suite:
@@ -204,7 +205,8 @@ def _delay(cells: list[Cell]) -> str:
     medians = [c.detection_delay_s_median for c in cells if c.detection_delay_s_median is not None]
     if not medians:
         return "–"
-    text = f"{np.median(medians):.2f} / {max(c.detection_delay_s_max for c in cells if c.detection_delay_s_max is not None):.2f}"
+    worst = max(c.detection_delay_s_max for c in cells if c.detection_delay_s_max is not None)
+    text = f"{np.median(medians):.2f} / {worst:.2f}"
     wrong: dict[str, int] = {}
     for c in cells:
         for k, v in c.detections.items():
@@ -227,8 +229,10 @@ def format_markdown(suite: Suite, cells: list[Cell]) -> str:
         holds = [c.hold_error_m_max for c in mine if c.hold_error_m_max is not None]
         rates = " | ".join(f"{c.success_rate:.1%}" for c in mine)
         lines.append(f"| {controller} | {rates} | {mine[0].hover_time_s_min:.1f} | "
-                     f"{_band([min(lows), max(highs)] if lows else [None])} | {_num(max(holds) if holds else None, '.2f')} | "
-                     f"{max(c.horizontal_drift_m_max for c in mine):.1f} | {max(c.peak_yaw_rate_radps for c in mine):.1f} | "
+                     f"{_band([min(lows), max(highs)] if lows else [None])} | "
+                     f"{_num(max(holds) if holds else None, '.2f')} | "
+                     f"{max(c.horizontal_drift_m_max for c in mine):.1f} | "
+                     f"{max(c.peak_yaw_rate_radps for c in mine):.1f} | "
                      f"{_delay(mine)} | {offline_cost(controller)} |")
     for group in suite.groups:
         lines += ["", f"**{group.name}** ({len(group.scenarios)} scenario file(s))", "",
@@ -237,7 +241,8 @@ def format_markdown(suite: Suite, cells: list[Cell]) -> str:
                   "|---|---|---|---|---|---|---|---|---|"]
         for c in (c for c in cells if c.group == group.name):
             lines.append(f"| {c.controller} | {c.success_rate:.1%} of {c.runs} | {c.hover_time_s_min:.1f} | "
-                         f"{_band(c.altitude_band_m)} | {_num(c.hold_error_m_max, '.2f')} | {c.horizontal_drift_m_max:.1f} | "
+                         f"{_band(c.altitude_band_m)} | {_num(c.hold_error_m_max, '.2f')} | "
+                         f"{c.horizontal_drift_m_max:.1f} | "
                          f"{c.peak_yaw_rate_radps:.1f} | {_num(c.touchdown_speed_mps_max, '.2f')} | {_delay([c])} |")
     return "\n".join(lines)
 
@@ -262,7 +267,7 @@ def plot_suite(suite: Suite, cells: list[Cell], first: dict[str, EvalResult], pa
                  for g in suite.groups]
         x = np.arange(len(suite.groups)) + i * width
         axes[0].bar(x, rates, width, label=controller)
-        for xi, rate in zip(x, rates):
+        for xi, rate in zip(x, rates, strict=True):  # one bar per group
             axes[0].text(xi, rate + 0.01, f"{rate:.0%}", ha="center", fontsize=6, rotation=90)
         if controller in first:
             trace = first[controller].trace

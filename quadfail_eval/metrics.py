@@ -26,8 +26,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from quadfail_core.state import PHI, THETA, XN, YN, ZN, R
 from quadfail_sim.simulator import FLYING, GROUND, TERMINATION_NAMES, BatchSimulator
-from quadfail_core.state import PHI, R, THETA, XN, YN, ZN
 
 LANDING_MAX_SPEED_MPS = 1.0  # touchdown vertical speed a landing may not exceed
 LANDING_MAX_TILT_DEG = 30.0  # and the tilt: upright enough for the legs to take the landing
@@ -91,7 +91,8 @@ class MetricsAccumulator:
         live = flying | newly_ended  # include the step that ended the run
         altitude = -state[:, ZN]
         in_hover = live if not self.landing else live & (time_s <= self.scenario.landing_at_s)
-        outside = in_hover & (np.abs(altitude - self.target_altitude) > self.scenario.band_m) & np.isnan(self.left_band_at)
+        outside = (in_hover & (np.abs(altitude - self.target_altitude) > self.scenario.band_m)
+                   & np.isnan(self.left_band_at))
         self.left_band_at[outside] = time_s
         if time_s > self.scenario.transient_s and (not self.landing or time_s <= self.scenario.landing_at_s):
             self.alt_min = np.where(flying, np.minimum(self.alt_min, altitude), self.alt_min)
@@ -107,7 +108,8 @@ class MetricsAccumulator:
         if newly_ended.any():
             tilt = np.degrees(np.arccos(np.clip(np.cos(state[:, PHI]) * np.cos(state[:, THETA]), -1.0, 1.0)))
             self.end_tilt_deg[newly_ended] = tilt[newly_ended]
-        if self.hold_origin is None and time_s >= self.fault_time_s - 1e-9:
+        # (no hold origin yet means a fault is scheduled, so fault_time_s is set)
+        if self.hold_origin is None and self.fault_time_s is not None and time_s >= self.fault_time_s - 1e-9:
             self.hold_origin = state[:, [XN, YN]].copy()  # where the fault happened (the period it took effect)
         if self.hold_origin is not None and time_s >= self.hold_from_s - 1e-9:
             error = np.hypot(x - self.hold_origin[:, 0], y - self.hold_origin[:, 1])
@@ -133,12 +135,14 @@ class MetricsAccumulator:
                 hover = duration
             in_band = duration if np.isnan(self.left_band_at[i]) else float(self.left_band_at[i])
             in_band = min(in_band, hover)
-            band = [None, None] if not np.isfinite(self.alt_min[i]) else [float(self.alt_min[i]), float(self.alt_max[i])]
+            band: list[float | None] = ([None, None] if not np.isfinite(self.alt_min[i])
+                                        else [float(self.alt_min[i]), float(self.alt_max[i])])
             touchdown = float(touchdown_speed[i]) if termination == GROUND else None
             tilt = float(self.end_tilt_deg[i]) if termination == GROUND and np.isfinite(self.end_tilt_deg[i]) else None
             if self.landing:
                 success = (termination == GROUND and np.isnan(self.left_band_at[i]) and touchdown is not None
-                           and abs(touchdown) <= LANDING_MAX_SPEED_MPS and tilt is not None and tilt <= LANDING_MAX_TILT_DEG)
+                           and abs(touchdown) <= LANDING_MAX_SPEED_MPS and tilt is not None
+                           and tilt <= LANDING_MAX_TILT_DEG)
             else:
                 success = termination == FLYING and np.isnan(self.left_band_at[i])
             detection, rotor, delay = self._detection(detected_rotor, detection_time_s, i)
@@ -163,7 +167,8 @@ class MetricsAccumulator:
             rotor = 0  # the run had ended (on the ground, or tumbled): the plant's frozen state says nothing
         if rotor == 0:
             return ("missed" if self.fault_rotor is not None else "none"), None, None
-        if self.fault_rotor is None or when < self.fault_time_s - 1e-9:
+        # (fault_rotor and fault_time_s are both set or both None)
+        if self.fault_rotor is None or self.fault_time_s is None or when < self.fault_time_s - 1e-9:
             return "false alarm", rotor, None
         if rotor != self.fault_rotor:
             return "wrong rotor", rotor, None

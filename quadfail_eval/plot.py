@@ -3,20 +3,21 @@ states and rotor speeds over the first 180 s."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")  # files only; no display on a flight computer or CI
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
-from quadfail_eval.runner import EvalResult  # noqa: E402
-from quadfail_core.state import INDEX  # noqa: E402
+from quadfail_core.state import INDEX
+from quadfail_eval.runner import EvalResult
 
 STATES_WINDOW_S = 180.0
 
 
-def plot_result(result: EvalResult, path: Path, events: list[tuple[float, str]] = ()) -> Path:
+def plot_result(result: EvalResult, path: Path, events: Sequence[tuple[float, str]] = ()) -> Path:
     """One run's figure; `events` (time, label), e.g. faults and controller switches, are marked."""
     tr, sc = result.trace, result.scenario
     t = tr.time_s
@@ -35,7 +36,8 @@ def plot_result(result: EvalResult, path: Path, events: list[tuple[float, str]] 
     ax.legend(loc="best", fontsize=8)
 
     panels = [(axes[0, 1], ("Xn", "Yn"), "position [m]"), (axes[1, 0], ("U", "V", "W"), "body velocity [m/s]"),
-              (axes[1, 1], ("P", "Q", "R"), "body rates [rad/s]"), (axes[2, 0], ("phi", "theta", "psi"), "Euler angles [rad]")]
+              (axes[1, 1], ("P", "Q", "R"), "body rates [rad/s]"),
+              (axes[2, 0], ("phi", "theta", "psi"), "Euler angles [rad]")]
     for ax, names, label in panels:
         for name in names:
             ax.plot(t[window], tr.state[window, 0, INDEX[name]], label=name)

@@ -11,21 +11,21 @@ descends (emergency landing). The plant may differ from the controller's model (
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from tqdm import tqdm
 
 from quadfail_controller.base import Controller, Observation
-from quadfail_controller.registry import make_controller
 from quadfail_controller.landing import Landing
-from quadfail_eval.metrics import MetricsAccumulator, RunMetrics
+from quadfail_controller.registry import make_controller
 from quadfail_core.scenario import Scenario, controller_vehicle, plant_vehicle
-from quadfail_sim.noise import SensorNoise
-from quadfail_core.vehicle import Vehicle
-from quadfail_sim.simulator import BatchSimulator
 from quadfail_core.state import N_ROTORS
+from quadfail_core.vehicle import Vehicle
 from quadfail_core.wire import observation_from_state, wire_time
+from quadfail_eval.metrics import MetricsAccumulator, RunMetrics
+from quadfail_sim.noise import SensorNoise
+from quadfail_sim.simulator import BatchSimulator
 
 TRACE_POINTS = 20000  # samples per traced run, at least; longer runs are decimated
 
@@ -80,7 +80,8 @@ def run_scenario(scenario: Scenario, controller: Controller | str | None = None,
     detector = make_detector(scenario, model, n)
     landing = None
     sim = BatchSimulator(vehicle, n, step_s=scenario.sim_step_s)
-    rotor_speed = None if scenario.initial_rotor_speed_radps is None else np.tile(scenario.initial_rotor_speed_radps, (n, 1))
+    rotor_speed = (None if scenario.initial_rotor_speed_radps is None
+                   else np.tile(scenario.initial_rotor_speed_radps, (n, 1)))
     sim.reset(np.stack([scenario.initial_state_of(first_run + i) for i in range(n)]), rotor_speed)
     controller.reset(n)
     noise = SensorNoise(scenario.sensor_noise_std, scenario.seed, n, first_run=first_run)

@@ -47,8 +47,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from quadfail_core.vehicle import Vehicle
 from quadfail_core.state import N_ROTORS, N_STATES
+from quadfail_core.vehicle import Vehicle
 from quadfail_sim.thrust import thrust_coefficients
 
 
@@ -89,7 +89,7 @@ class DetectorConfig:
     initial_rotor_speed_radps: float | None = None
     warmup_s: float = 0.15
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.thrust_model not in ("vehicle", "quadratic"):
             raise ValueError(f"thrust_model must be 'vehicle' or 'quadratic', got {self.thrust_model!r}")
         for name in ("rate_noise_std_radps", "velocity_noise_std_mps", "window_s", "glr_threshold"):
@@ -261,7 +261,8 @@ def _update_batch(time_s, measured, cmd, vp, cp, memory, detected, detection_tim
             else:
                 mem[M_PERIODS] = -1.0
             continue
-        _columns(mem[M_PREV:M_PREV + N_STATES], s_now, mem[M_SPEED:M_SPEED + 4], cmd[k], vp, period, speed1, b, modelled)
+        _columns(mem[M_PREV:M_PREV + N_STATES], s_now, mem[M_SPEED:M_SPEED + 4], cmd[k], vp, period, speed1, b,
+                 modelled)
         for j in range(4):
             mem[M_SPEED + j] = speed1[j]
         for j in range(N_STATES):

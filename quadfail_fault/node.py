@@ -12,6 +12,7 @@ Inject a fault while flying by setting `fault_rotor` (1..4) together with `fault
 
 from __future__ import annotations
 
+import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
@@ -19,8 +20,8 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64MultiArray
 
-from quadfail_core.scenario import load_scenario
 from quadfail_core.faults import FaultSchedule, RotorFault
+from quadfail_core.scenario import load_scenario
 from quadfail_ros import convert, topics
 from quadfail_ros.params import Param, declare, value
 from quadfail_ros.process import run_node
@@ -41,7 +42,7 @@ PARAMS = (
 
 
 class FaultInjectorNode(Node):
-    def __init__(self):
+    def __init__(self) -> None:
         super().__init__(NAME, parameter_overrides=[rclpy.parameter.Parameter("use_sim_time", value=True)])
         declare(self, PARAMS)
         self.finished, self.exit_code = False, 0
@@ -50,7 +51,7 @@ class FaultInjectorNode(Node):
         self.schedule = FaultSchedule(self.faults)
         self.period = value(self, "control_period_s") or sc.control_period_s
         self.now_s = 0.0
-        self.last_health = None
+        self.last_health: np.ndarray | None = None
         self.injection_pending = self.clear_pending = False
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._apply)
@@ -105,7 +106,8 @@ class FaultInjectorNode(Node):
         self.health_pub.publish(convert.rotor_array_msg(health, "rotor_effectiveness"))
         if self.last_health is None or (health != self.last_health).any():
             changed = ", ".join(f"rotor {i + 1} at {h:.0%}" for i, h in enumerate(health) if h < 1.0) or "all healthy"
-            self._diagnose(f"rotor health from {time_s:.3f} s: {changed}", {f"rotor_{i + 1}": h for i, h in enumerate(health)})
+            self._diagnose(f"rotor health from {time_s:.3f} s: {changed}",
+                           {f"rotor_{i + 1}": h for i, h in enumerate(health)})
             self.last_health = health
 
     def _validate(self, params) -> SetParametersResult:

@@ -23,10 +23,12 @@ RECORDER_START_S = 30.0
 READY_LINE = "recording into"  # the recorder logs it once its subscriptions exist
 
 
-def wait_for_log(node: "NodeProcess", text: str, timeout_s: float) -> bool:
+def wait_for_log(node: NodeProcess, text: str, timeout_s: float) -> bool:
+    assert node.log_path is not None, f"{node.name} has no log"
+    process, log_path = node.started(), node.log_path
     deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline and node.process.poll() is None:
-        if text in node.log_path.read_text():
+    while time.monotonic() < deadline and process.poll() is None:
+        if text in log_path.read_text():
             return True
         time.sleep(0.05)
     return False
@@ -45,6 +47,11 @@ class NodeProcess:
         for key, val in self.params.items():
             args += ["-p", f"{key}:={param_text(val)}"]
         return args
+
+    def started(self) -> subprocess.Popen:
+        """The process, once it has been started."""
+        assert self.process is not None, f"{self.name} has not been started"
+        return self.process
 
 
 def param_text(val) -> str:
@@ -65,7 +72,8 @@ def graph_nodes(scenario_path: str, controller: str | None, realtime: bool, traj
     recorder = [NodeProcess("recorder", "quadfail_bag.recorder", {
         "bag": str(bag), "scenario": scenario_path, "run": run, "controller": controller or sc.controller,
         "exit_on_run_end": True, **extra.get("recorder", {})})] if bag else []
-    return recorder + [
+    return [
+        *recorder,
         NodeProcess("fault_injector", "quadfail_fault.node", {"scenario": scenario_path, "wait_for_recorder": bool(bag),
                                                               **extra.get("fault_injector", {})}),
         NodeProcess("controller", "quadfail_controller.node", {
@@ -74,7 +82,8 @@ def graph_nodes(scenario_path: str, controller: str | None, realtime: bool, traj
             "wait_for_recorder": bool(bag), **extra.get("controller", {})}),
         NodeProcess("sim", "quadfail_sim.node", {
             "scenario": scenario_path, "run": run, "mode": mode, "exit_on_end": True,
-            "wait_for_subscribers": 2 if bag else 1, "wait_for_recorder": bool(bag), "trajectory_out": str(trajectory_out), **extra.get("sim", {})}),
+            "wait_for_subscribers": 2 if bag else 1, "wait_for_recorder": bool(bag),
+            "trajectory_out": str(trajectory_out), **extra.get("sim", {})}),
     ]
 
 
@@ -111,29 +120,28 @@ def fly(scenario_name: str, controller: str | None = None, realtime: bool = Fals
     try:
         for node in nodes:
             node.log_path = run_dir / f"{node.name}.log"
-            log = open(node.log_path, "w")
-            node.process = subprocess.Popen(node.command(), stdout=log, stderr=subprocess.STDOUT,
-                                            start_new_session=True)
-            log.close()
+            with open(node.log_path, "w") as log:  # the child keeps its own copy of the file
+                node.process = subprocess.Popen(node.command(), stdout=log, stderr=subprocess.STDOUT,
+                                                start_new_session=True)
             if node.name == "recorder":
                 wait_for_log(node, READY_LINE, RECORDER_START_S)  # so it sees every node's first messages
         sim = nodes[-1]
         deadline = time.monotonic() + timeout_s
-        while sim.process.poll() is None:
+        while sim.started().poll() is None:
             # The recorder may close its bag and exit 0 by itself once it has seen the end of the run.
-            dead = [n for n in nodes[:-1] if n.process.poll() is not None
-                    and not (n.name == "recorder" and n.process.returncode == 0)]
+            dead = [n for n in nodes[:-1] if n.started().poll() is not None
+                    and not (n.name == "recorder" and n.started().returncode == 0)]
             if dead:
-                result.problems.append(f"{dead[0].name} exited early with code {dead[0].process.returncode}")
+                result.problems.append(f"{dead[0].name} exited early with code {dead[0].started().returncode}")
                 break
             if time.monotonic() > deadline:
                 result.problems.append(f"the flight did not end within {timeout_s:.0f} s")
                 break
             time.sleep(0.05)
         recorder = next((n for n in nodes if n.name == "recorder"), None)
-        if recorder is not None and sim.process.poll() == 0:
+        if recorder is not None and sim.started().poll() == 0:
             try:  # it closes the bag and exits by itself once it has the end of the run
-                recorder.process.wait(timeout=STOP_TIMEOUT_S)
+                recorder.started().wait(timeout=STOP_TIMEOUT_S)
             except subprocess.TimeoutExpired:
                 result.problems.append("the recorder did not finish the bag by itself")
     except KeyboardInterrupt:
@@ -178,9 +186,9 @@ def stop_all(nodes: list[NodeProcess]) -> dict:
 
 def load_flight(scenario: Scenario, trajectory: Path, controller: str):
     """The flight as an EvalResult, so `quadfail eval`'s report and plot code serve it too."""
+    from quadfail_core.scenario import plant_vehicle
     from quadfail_eval.metrics import RunMetrics
     from quadfail_eval.runner import EvalResult, Trace
-    from quadfail_core.scenario import plant_vehicle
 
     data = np.load(trajectory)
     trace = Trace(np.array([0]), data["time_s"], data["state"][:, None], data["rotor_speed"][:, None],

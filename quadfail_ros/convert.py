@@ -11,9 +11,9 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from quadfail_ros.topics import BODY_FRAME, ROTOR_JOINTS, WORLD_FRAME
 from quadfail_core.state import N_ROTORS
 from quadfail_core.wire import euler_from_quaternion, quaternion_from_euler, stamp_from_time, time_from_stamp
+from quadfail_ros.topics import BODY_FRAME, ROTOR_JOINTS, WORLD_FRAME
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
@@ -72,7 +72,8 @@ def rotor_state_msg(speed: np.ndarray, effectiveness: np.ndarray, time_s: float)
     return msg
 
 
-def diagnostic(name: str, level: int, message: str, values: dict | None = None, hardware_id: str = "quadfail") -> DiagnosticStatus:
+def diagnostic(name: str, level: int, message: str, values: dict | None = None,
+               hardware_id: str = "quadfail") -> DiagnosticStatus:
     return DiagnosticStatus(level=bytes([level]) if isinstance(level, int) else level, name=name, message=message,
                             hardware_id=hardware_id,
                             values=[KeyValue(key=str(k), value=str(v)) for k, v in (values or {}).items()])

@@ -41,7 +41,8 @@ class RecorderGate:
         self._monotonic = time.monotonic
         self._started = time.monotonic()
         self.is_open = not enabled
-        self._timer = node.create_timer(0.02, self._poll, clock=Clock(clock_type=ClockType.STEADY_TIME)) if enabled else None
+        self._timer = (node.create_timer(0.02, self._poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
+                       if enabled else None)
 
     def _poll(self) -> None:
         unmatched = unmatched_topics(self._node, self._publishers)

@@ -1,12 +1,13 @@
-"""Every topic of the graph, with its type and QoS, in one place (see README "The wire").
+"""Every topic of the graph, with its type and QoS, in one place (docs/ros-interface.md, "Topics, types and QoS").
 
 Lockstep topics (state, command, health, clock) are RELIABLE so no control period is lost, and
 TRANSIENT_LOCAL so that a subscriber that matches a moment late still gets the first message.
 Monitoring topics (rotor state, diagnostics, detections) are RELIABLE and TRANSIENT_LOCAL too: the
 recorder may match a publisher a moment after its first message (Fast DDS matches each topic on its
 own), and a bag must lose nothing; volatile monitors still match and simply skip the past.
-Depth 1000: a recorder stalled for a few seconds of sim time catches up without loss (with 100 it lost periods under load). The cost: a controller that joins a
-running flight late receives up to that many old states first.
+Depth 1000: a recorder stalled for a few seconds of sim time catches up without loss (with 100 it lost
+periods under load). The cost: a controller that joins a running flight late receives up to that many old
+states first.
 """
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy

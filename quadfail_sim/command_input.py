@@ -1,6 +1,6 @@
 """What the plant does with the rotor-speed commands it receives: the bad-input policy and failsafe.
 
-Policy (documented in the README, "Bad input"):
+Policy (documented in docs/ros-interface.md, "Bad input"):
 - wrong length, NaN or inf, or a negative speed: the command is rejected, the last valid one is held;
 - a speed above the motor limit: the command is accepted and saturated at the limit (a motor cannot
   spin faster; the controller asking for more is normal near the edge of the envelope);

@@ -17,7 +17,8 @@ Equations (Stevens & Lewis, "Aircraft Control and Simulation", with the paper's 
                Gamma R' = [(Jx - Jy) Jx + Jxz^2] PQ - Jxz (Jx - Jy + Jz) QR + Jxz L + Jx N,
                Gamma = Jx Jz - Jxz^2  (the paper's appendix versions are garbled)
   kinematics:  the paper's Euler-rate equations (ZYX angles)
-  navigation:  [Xn' Yn' Zn'] = C_body->NED [U V W]   (the paper's W term of Xn' fixed)
+  navigation:  [Xn' Yn' Zn'] = C_body->NED [U V W]   (the paper's W term of Xn' fixed; C as in
+               `quadfail_core.kinematics`, written out here in the order whose rounding the plant keeps)
 
 Forces and moments are summed from each rotor's position and spin in the vehicle file, so Table 2
 comes out of the geometry rather than being typed in. Per rotor i (effectiveness e_i in [0, 1]):
@@ -221,13 +222,3 @@ def _step_serial(x, cmd, eff, p, dt, substeps, step0, termination, touchdown_tim
 def _step_parallel(x, cmd, eff, p, dt, substeps, step0, termination, touchdown_time, touchdown_speed):
     for i in prange(x.shape[0]):
         _advance_vehicle(x, cmd, eff, p, dt, substeps, step0, termination, touchdown_time, touchdown_speed, i)
-
-
-
-def rotation_body_to_ned(phi: float, theta: float, psi: float) -> np.ndarray:
-    """C_body->NED for ZYX Euler angles: Rz(psi) Ry(theta) Rx(phi)."""
-    cph, sph, cth, sth, cps, sps = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta), np.cos(psi), np.sin(psi)
-    rz = np.array([[cps, -sps, 0.0], [sps, cps, 0.0], [0.0, 0.0, 1.0]])
-    ry = np.array([[cth, 0.0, sth], [0.0, 1.0, 0.0], [-sth, 0.0, cth]])
-    rx = np.array([[1.0, 0.0, 0.0], [0.0, cph, -sph], [0.0, sph, cph]])
-    return rz @ ry @ rx

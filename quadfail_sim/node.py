@@ -15,28 +15,26 @@ from collections import deque
 from pathlib import Path
 
 import numpy as np
-import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
-
-from quadfail_eval.metrics import MetricsAccumulator
-from quadfail_core.scenario import plant_vehicle
-from quadfail_core.scenario import load_scenario
-from quadfail_ros import convert, topics
-from quadfail_ros.recorder_match import unmatched_topics
-from quadfail_ros.params import Param, declare, value
-from quadfail_ros.process import run_node
-from quadfail_sim.command_input import FAILSAFE_POLICIES, CommandInput
-from quadfail_sim.noise import SensorNoise
-from quadfail_sim.simulator import TERMINATION_NAMES, BatchSimulator
-from quadfail_core.state import N_STATES
-from quadfail_core.wire import wire_time
-from diagnostic_msgs.msg import DiagnosticArray
-from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+
+from quadfail_core.scenario import load_scenario, plant_vehicle
+from quadfail_core.state import N_STATES
+from quadfail_core.wire import wire_time
+from quadfail_eval.metrics import MetricsAccumulator
+from quadfail_ros import convert, topics
+from quadfail_ros.params import Param, declare, value
+from quadfail_ros.process import run_node
+from quadfail_ros.recorder_match import unmatched_topics
+from quadfail_sim.command_input import FAILSAFE_POLICIES, CommandInput
+from quadfail_sim.noise import SensorNoise
+from quadfail_sim.simulator import TERMINATION_NAMES, BatchSimulator
 
 NAME = "sim"
 PARAMS = (
@@ -70,7 +68,7 @@ ACK_WAIT_S = 2.0
 
 
 class SimNode(Node):
-    def __init__(self):
+    def __init__(self) -> None:
         # The sim is the source of /clock: it stamps everything with plant time and does not listen to it.
         super().__init__(NAME)
         declare(self, PARAMS)
@@ -88,7 +86,7 @@ class SimNode(Node):
             control_rate_hz=(1.0 / value(self, "control_period_s")) if value(self, "control_period_s") else None,
         )
         self.vehicle = plant_vehicle(self.scenario)
-        initial = list(value(self, "initial_state"))
+        initial: list[float] | np.ndarray = list(value(self, "initial_state"))
         if initial == [0.0]:
             initial = self.scenario.initial_state_of(run)
         elif len(initial) != N_STATES:
@@ -181,7 +179,8 @@ class SimNode(Node):
 
     # --- time ---------------------------------------------------------------------------------
     def _try_advance(self) -> None:
-        if self.running and not self.ended and self.command_arrived and (self.pending_health or not self.wait_for_health):
+        if (self.running and not self.ended and self.command_arrived
+                and (self.pending_health or not self.wait_for_health)):
             self._advance()
 
     def _check_lockstep_timeout(self) -> None:
@@ -204,14 +203,16 @@ class SimNode(Node):
             return
         if self.count_publishers(topics.ROTOR_CMD) == 0:
             if self.commands.enter_failsafe():
-                self.events.append(f"no command for {waited:.1f} s and no controller: failsafe '{self.commands.failsafe}'")
+                self.events.append(f"no command for {waited:.1f} s and no controller: "
+                                   f"failsafe '{self.commands.failsafe}'")
             self._advance()
 
     def _realtime_tick(self) -> None:
         if self.ended or not self.running:
             return
         if self.commands.check_timeout(time.monotonic()):
-            self.events.append(f"no valid command for {self.commands.timeout_s:g} s: failsafe '{self.commands.failsafe}'")
+            self.events.append(f"no valid command for {self.commands.timeout_s:g} s: "
+                               f"failsafe '{self.commands.failsafe}'")
         if not self.command_arrived:
             self.late_commands += 1
         self._advance()
@@ -307,7 +308,8 @@ class SimNode(Node):
         path = value(self, "trajectory_out")
         if path:
             Path(path).parent.mkdir(parents=True, exist_ok=True)
-            np.savez(path, **{k: np.asarray(v) for k, v in self.trajectory.items()},
+            # allow_pickle is numpy's default, named so that mypy knows the ** arrays cannot fill it
+            np.savez(path, allow_pickle=True, **{k: np.asarray(v) for k, v in self.trajectory.items()},
                      metrics=json.dumps(runs[0].to_dict()), counts=json.dumps(self._status_counts()),
                      command_latency_s=np.asarray(self.latencies))
         self.get_logger().info(f"run ended: {runs[0].outcome}")

@@ -12,16 +12,25 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from quadfail_sim.dynamics import (  # noqa: F401 (re-exported)
-    DEFAULT_STEP_S, FLYING, GROUND, N_PLANT, TUMBLE_PITCH_RAD, TUMBLED, _step_parallel, _step_serial, pack_vehicle,
-)
-from quadfail_core.vehicle import Vehicle
 from quadfail_core.state import N_ROTORS, N_STATES
+from quadfail_core.vehicle import Vehicle
+from quadfail_sim.dynamics import (  # noqa: F401 (re-exported)
+    DEFAULT_STEP_S,
+    FLYING,
+    GROUND,
+    N_PLANT,
+    TUMBLE_PITCH_RAD,
+    TUMBLED,
+    _step_parallel,
+    _step_serial,
+    pack_vehicle,
+)
 
 # numba's own thread pool: OpenMP's workers spin while they wait, which on a shared 2-core machine
 # made 64-vehicle steps 10x slower; an explicit NUMBA_THREADING_LAYER still wins.
 if "NUMBA_THREADING_LAYER" not in os.environ:
-    numba.config.THREADING_LAYER = "workqueue"
+    # numba.config sets its options from the environment at run time, so its types do not declare them
+    numba.config.THREADING_LAYER = "workqueue"  # type: ignore[attr-defined]
 
 PARALLEL_FROM = 64  # below this many vehicles, thread start-up costs more than it saves
 

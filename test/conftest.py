@@ -22,7 +22,8 @@ def _claim_domain():
     start = os.getpid() % len(DOMAINS)
     for k in range(len(DOMAINS)):
         domain = DOMAINS[(start + k) % len(DOMAINS)]
-        lock = open(os.path.join(tempfile.gettempdir(), f"quadfail-test-ros-domain-{domain}.lock"), "w")
+        path = os.path.join(tempfile.gettempdir(), f"quadfail-test-ros-domain-{domain}.lock")
+        lock = open(path, "w")  # noqa: SIM115 -- it holds the domain's lock for the whole session (closed at exit)
         try:
             fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
             return str(domain), lock

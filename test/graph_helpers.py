@@ -6,6 +6,7 @@ Every process started here inherits the ROS_DOMAIN_ID / localhost discovery that
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -14,10 +15,14 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from quadfail_ros.bringup import param_text
+
+if TYPE_CHECKING:
+    from rclpy.parameter_client import AsyncParameterClient
 
 # --- processes ----------------------------------------------------------------------------------
 
@@ -32,7 +37,7 @@ class Proc:
     env: dict | None = None
     popen: subprocess.Popen | None = None
 
-    def start(self) -> "Proc":
+    def start(self) -> Proc:
         cmd = [sys.executable, "-m", self.module, "--ros-args"]
         for key, val in self.params.items():
             cmd += ["-p", f"{key}:={param_text(val)}"]
@@ -50,9 +55,11 @@ class Proc:
 
     def signal(self, sig) -> None:
         if self.running():
+            assert self.popen is not None  # (running)
             self.popen.send_signal(sig)
 
     def wait(self, timeout: float) -> int:
+        assert self.popen is not None, f"{self.name} was not started"
         return self.popen.wait(timeout=timeout)
 
     def stop(self, timeout: float = 10.0) -> int | None:
@@ -64,10 +71,8 @@ class Proc:
             try:
                 self.popen.wait(timeout=timeout)
             except subprocess.TimeoutExpired:
-                try:
+                with contextlib.suppress(ProcessLookupError):
                     os.killpg(self.popen.pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
                 self.popen.wait()
         return self.popen.returncode
 
@@ -75,16 +80,12 @@ class Proc:
 def stop_procs(procs) -> dict:
     """Stop all (SIGINT first to every one, then wait), never raising."""
     for p in procs:
-        try:
+        with contextlib.suppress(Exception):
             p.signal(signal.SIGINT)
-        except Exception:
-            pass
     codes = {}
     for p in procs:
-        try:
+        with contextlib.suppress(Exception):
             codes[p.name] = p.stop()
-        except Exception:
-            pass
     return codes
 
 
@@ -127,7 +128,7 @@ class HoldSpeed(Controller):
 def _warm_up():
     """Load the baseline's compiled law now, not on the first state of a real-time flight."""
     from quadfail_controller.base import Observation
-from quadfail_controller.registry import make_controller
+    from quadfail_controller.registry import make_controller
     from quadfail_core.target import Target
     from quadfail_core.vehicle import load_vehicle
 
@@ -198,7 +199,7 @@ class Monitor:
         self.rec = Recorder()
         self.autopilot = None  # state (12,) -> 4 rotor speeds, to answer every state from the monitor
         self.lock = threading.Lock()
-        self._clients = {}
+        self._clients: dict[str, AsyncParameterClient] = {}
         rec, now = self.rec, time.monotonic
 
         def on_state(msg):
@@ -266,7 +267,7 @@ class Monitor:
         self.cmd_pub.publish(Float64MultiArray(data=[float(v) for v in data]))
 
     # --- parameters -----------------------------------------------------------------------------
-    def _client(self, node_name: str):
+    def _client(self, node_name: str) -> AsyncParameterClient:
         from rclpy.parameter_client import AsyncParameterClient
 
         if node_name not in self._clients:
@@ -299,7 +300,8 @@ class Monitor:
 
         future = self._client(node_name).get_parameters(names)
         values = self._wait(future, timeout, f"/{node_name}/get_parameters").values
-        return {n: parameter_value_to_python(v) for n, v in zip(names, values)}
+        # GetParameters answers one value per name asked, in order
+        return {n: parameter_value_to_python(v) for n, v in zip(names, values, strict=True)}
 
     # --- graph --------------------------------------------------------------------------------
     def other_nodes(self) -> list[str]:
@@ -340,7 +342,7 @@ class Monitor:
 
 def counts_of(diag: Diag) -> dict:
     """The sim status values as numbers where they are numbers."""
-    out = {}
+    out: dict[str, int | float | str] = {}
     for k, v in diag.values.items():
         try:
             out[k] = int(v)
@@ -370,8 +372,11 @@ def set_parameter_at(sim_time_s: float, node_name: str, name: str, value, done: 
     executor = rclpy.executors.SingleThreadedExecutor(context=context)
     executor.add_node(node)
     now = [0.0]
-    node.create_subscription(Clock, topics.CLOCK, lambda m: now.__setitem__(0, m.clock.sec + m.clock.nanosec * 1e-9),
-                             topics.LOCKSTEP_QOS)
+
+    def on_clock(m: Clock) -> None:
+        now[0] = m.clock.sec + m.clock.nanosec * 1e-9
+
+    node.create_subscription(Clock, topics.CLOCK, on_clock, topics.LOCKSTEP_QOS)
     try:
         deadline = time.monotonic() + 120.0
         while now[0] < sim_time_s and time.monotonic() < deadline:

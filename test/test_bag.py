@@ -26,7 +26,7 @@ import yaml
 
 from quadfail_bag.reader import NotABagError, load_bag
 from quadfail_bag.recover import recover
-from quadfail_bag.replay import CLOCK_TOPIC, PlayOptions, Player, make_plan, schedule
+from quadfail_bag.replay import CLOCK_TOPIC, Player, PlayOptions, make_plan, schedule
 
 STEPS = 1000  # a 10 s flight at 100 Hz
 PERIOD_NS = 10_000_000
@@ -80,7 +80,7 @@ def complete_chunks(path: Path) -> list[list]:
             for record in StreamReader(f, emit_chunks=True).records:
                 if isinstance(record, Chunk):
                     chunks.append(breakup_chunk(record, validate_crc=True))
-        except Exception:  # noqa: BLE001 -- the torn tail
+        except Exception:  # the torn tail
             pass
     return chunks
 
@@ -103,7 +103,8 @@ def bag_messages(bag: Path) -> list[tuple[str, int, int, bytes]]:
     from mcap.reader import make_reader
 
     out = []
-    for rel in yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]["relative_file_paths"]:
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    for rel in info["relative_file_paths"]:
         with open(bag / rel, "rb") as f:
             for _, ch, m in make_reader(f).iter_messages(log_time_order=False):
                 out.append((ch.topic, m.log_time, m.sequence, m.data))
@@ -166,10 +167,11 @@ def test_metadata_yaml_and_mcap_metadata_records(flight):
     assert info["version"] == 9 and info["storage_identifier"] == "mcap" and info["ros_distro"] == "jazzy"
     topics = {t["topic_metadata"]["name"]: t for t in info["topics_with_message_count"]}
     assert {STATE, CMD, HEALTH, ROTOR_STATE, DIAG, CLOCK_TOPIC} <= set(topics)
-    for name, t in topics.items():
+    for t in topics.values():
         meta = t["topic_metadata"]
         assert meta["serialization_format"] == "cdr"
-        assert meta["type_description_hash"] == type_hash(meta["type"]) and meta["type_description_hash"].startswith("RIHS01_")
+        assert (meta["type_description_hash"] == type_hash(meta["type"])
+                and meta["type_description_hash"].startswith("RIHS01_"))
         (qos,) = meta["offered_qos_profiles"]
         assert {"history", "depth", "reliability", "durability"} <= set(qos)
     assert topics[STATE]["message_count"] == STEPS
@@ -235,7 +237,8 @@ def test_torn_copies_recover_to_exactly_their_complete_chunks(flight, tmp_path):
         bag.mkdir()
         (bag / "cut_0.mcap").write_bytes(data[:cut])
         report = recover(bag)
-        whole = [c for c, ix in zip(every_chunk, indexes) if ix.chunk_start_offset + ix.chunk_length <= cut]
+        whole = [c for c, ix in zip(every_chunk, indexes, strict=True)
+                 if ix.chunk_start_offset + ix.chunk_length <= cut]
         expected = chunk_messages(whole)
         assert bag_messages(bag) == expected, cut
         assert (bag / "cut_0.mcap.broken").read_bytes() == data[:cut]  # the original, untouched
@@ -270,7 +273,8 @@ def test_kill_9_of_the_recorder_mid_flight_then_recover(tmp_path):
                                                 start_new_session=True)
         deadline = time.monotonic() + 60.0
         while not (mcap.exists() and mcap.stat().st_size > 45_000):  # three closed chunks or so
-            assert time.monotonic() < deadline, "the recorder wrote no chunks: " + (tmp_path / "recorder.log").read_text()
+            assert time.monotonic() < deadline, ("the recorder wrote no chunks: "
+                                                 + (tmp_path / "recorder.log").read_text())
             assert all(n.process.poll() is None for n in nodes), [n.process.poll() for n in nodes]
             time.sleep(0.02)
         time.sleep(0.37)  # somewhere inside the next chunk
@@ -412,7 +416,8 @@ def test_plan_selects_topics_slices_and_scales():
 def test_loop_schedule_and_player_timing_with_a_fake_clock():
     plan = make_plan(_messages(), 0, PlayOptions(topics=(STATE,), duration_s=1.0, rate=4.0))
     assert len(plan) == 10 and plan.period_s == 0.25
-    due = [d for _, (d, _m) in zip(range(25), schedule(plan, loop=True))]
+    # the first 25 of an endless loop
+    due = [d for _, (d, _m) in zip(range(25), schedule(plan, loop=True), strict=False)]
     assert due == pytest.approx([p * 0.25 + k * 0.025 for p in range(3) for k in range(10)][:25])
     assert len(list(schedule(plan, loop=False))) == 10
 
@@ -457,10 +462,12 @@ class Listener:
         self.context = rclpy.context.Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node("bag_test_listener", context=self.context)
-        self.received = {t: [] for t in topics}
+        self.received: dict[str, list[tuple[bytes, float]]] = {t: [] for t in topics}
         for topic, (msg_type, qos) in topics.items():
-            self.node.create_subscription(msg_type, topic, lambda data, t=topic: self.received[t].append(
-                (data, time.monotonic())), qos, raw=True)
+            def on_message(data: bytes, t: str = topic) -> None:
+                self.received[t].append((data, time.monotonic()))
+
+            self.node.create_subscription(msg_type, topic, on_message, qos, raw=True)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.stop = threading.Event()
@@ -471,7 +478,7 @@ class Listener:
         while not self.stop.is_set():
             try:
                 self.executor.spin_once(timeout_sec=0.01)
-            except Exception:  # noqa: BLE001 -- shutting down
+            except Exception:  # shutting down
                 return
 
     def close(self):

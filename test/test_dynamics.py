@@ -16,8 +16,9 @@ import numpy as np
 import pytest
 import yaml
 
+from quadfail_core.kinematics import rotation_body_to_ned
 from quadfail_sim.dynamics import (FLOOR_THRUST, K_INFLOW, K_INPLANE, K_STATIC, N_PLANT, ROTOR_INERTIA, derivative,
-                                   pack_vehicle, rotation_body_to_ned, rotor_thrust, rotor_wrench)
+                                   pack_vehicle, rotor_thrust, rotor_wrench)
 from quadfail_core.vehicle import ConfigError, load_vehicle, vehicle_from_dict
 from quadfail_core.paths import vehicles_dir
 from quadfail_sim.simulator import GROUND, BatchSimulator

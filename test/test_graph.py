@@ -25,11 +25,10 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-
 from graph_helpers import Monitor, Proc, counts_of, finite_states, hold_speed_module, stop_procs, wait_for
+
+from quadfail_core.scenario import load_scenario, plant_vehicle
 from quadfail_eval.runner import run_scenario
-from quadfail_core.scenario import plant_vehicle
-from quadfail_core.scenario import load_scenario
 from quadfail_ros.bringup import fly, graph_nodes
 
 T = 0.01  # control period of every scenario here [s]
@@ -416,7 +415,8 @@ def test_bad_commands_are_refused_or_saturated_counted_and_reported(lone_sim, mo
     assert rejections and all(d.level == 1 for d in rejections)
     for reason, n in (("non-finite", 3), ("wrong length 3", 1), ("wrong length 5", 1), ("wrong length 0", 1),
                       ("negative speed", 1)):
-        wait_for(lambda: sim.output().count(f"rejected command ({reason})") == n, 3, f"{n} x '{reason}' in the log")
+        wait_for(lambda reason=reason, n=n: sim.output().count(f"rejected command ({reason})") == n, 3,
+                 f"{n} x '{reason}' in the log")
     assert sim.running() and finite_states(monitor.rec)
     assert all(max(v) <= top + 1e-9 for _, v, _, _ in list(monitor.rec.rotor_states))
     assert not any(m in sim.output() for m in TRACEBACK_MARKERS)
@@ -493,7 +493,7 @@ def test_nodes_exit_cleanly_on_signal_when_idle(tmp_path, procs, sig):
     nodes = start_graph(scenario, tmp_path, procs, realtime=False, sim={"wait_for_subscribers": 5})
     ready = {"fault_injector": "fault schedule", "controller": "controller 'baseline'", "sim": "graph_idle run 0"}
     for name, line in ready.items():
-        wait_for(lambda: line in nodes[name].output(), 60, f"{name} to start")
+        wait_for(lambda line=line, name=name: line in nodes[name].output(), 60, f"{name} to start")
     time.sleep(0.5)
     for p in nodes.values():
         p.signal(sig)

@@ -18,7 +18,8 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("colcon_core", reason="colcon is not installed in this interpreter (pip install colcon-common-extensions colcon-ros)")
+pytest.importorskip("colcon_core", reason="colcon is not installed in this interpreter "
+                                          "(pip install colcon-common-extensions colcon-ros)")
 
 REPO = Path(__file__).resolve().parent.parent
 PACKAGE = "quadfail"
@@ -53,7 +54,8 @@ def _data_files(top: Path) -> list[Path]:
 
 
 def _run(cmd, *, env, cwd, timeout):
-    return subprocess.run(cmd, env=env, cwd=cwd, timeout=timeout, capture_output=True, text=True, stdin=subprocess.DEVNULL)
+    return subprocess.run(cmd, env=env, cwd=cwd, timeout=timeout, capture_output=True, text=True,
+                          stdin=subprocess.DEVNULL)
 
 
 def _tail(proc, n=4000):
@@ -76,7 +78,8 @@ class InstallTree:
         env.pop("QUADFAIL_SHARE", None)
         prefixes = [str(self.prefix)] + ([sys.prefix] if underlay else [])
         env["AMENT_PREFIX_PATH"] = os.pathsep.join(prefixes)
-        env["PYTHONPATH"] = os.pathsep.join([str(self.site_packages)] + [p for p in [os.environ.get("PYTHONPATH")] if p])
+        env["PYTHONPATH"] = os.pathsep.join([str(self.site_packages)]
+                                            + [p for p in [os.environ.get("PYTHONPATH")] if p])
         return env
 
 
@@ -93,15 +96,16 @@ def install_tree(tmp_path_factory) -> InstallTree:
     colcon = [sys.executable, "-m", "colcon", "--log-base", str(root / "log")]
     env = _colcon_env(root)
 
-    listed = _run(colcon + ["list", "--paths", str(REPO)], env=env, cwd=root, timeout=RUN_TIMEOUT_S)
+    listed = _run([*colcon, "list", "--paths", str(REPO)], env=env, cwd=root, timeout=RUN_TIMEOUT_S)
     assert listed.returncode == 0, _tail(listed)
     assert f"{PACKAGE}\t" in listed.stdout and "(ros.ament_python)" in listed.stdout, (
-        "colcon does not see the repo as the ament_python package 'quadfail' (is colcon-ros installed?):\n" + _tail(listed)
+        "colcon does not see the repo as the ament_python package 'quadfail' (is colcon-ros installed?):\n"
+        + _tail(listed)
     )
 
     built = _run(
-        colcon
-        + [
+        [
+            *colcon,
             "build",
             "--paths", str(REPO),
             "--build-base", str(root / "build"),
@@ -130,7 +134,8 @@ def test_ament_index_resolves(install_tree):
     assert marker.is_file(), f"missing ament index marker {marker}"
     code = "from ament_index_python.packages import get_package_prefix as g; print(g('quadfail'))"
     # Only the install tree on AMENT_PREFIX_PATH: the venv's own copy of the marker must not answer.
-    proc = _run([sys.executable, "-c", code], env=install_tree.env(underlay=False), cwd=install_tree.root, timeout=RUN_TIMEOUT_S)
+    proc = _run([sys.executable, "-c", code], env=install_tree.env(underlay=False), cwd=install_tree.root,
+                timeout=RUN_TIMEOUT_S)
     assert proc.returncode == 0, _tail(proc)
     assert Path(proc.stdout.strip().splitlines()[-1]) == install_tree.prefix, _tail(proc)
 

@@ -7,6 +7,7 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+from types import ModuleType
 
 import pytest
 
@@ -14,11 +15,12 @@ REPO = Path(__file__).resolve().parent.parent
 PATHS_PY = REPO / "quadfail_core" / "paths.py"
 
 
-def _load_copy(dest_pkg: Path):
+def _load_copy(dest_pkg: Path) -> ModuleType:
     """Load a copy of paths.py placed at dest_pkg/paths.py (i.e. not in a source checkout)."""
     dest_pkg.mkdir(parents=True)
     shutil.copy(PATHS_PY, dest_pkg / "paths.py")
     spec = importlib.util.spec_from_file_location("_paths_copy", dest_pkg / "paths.py")
+    assert spec is not None and spec.loader is not None
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod

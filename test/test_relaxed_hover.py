@@ -17,7 +17,8 @@ from quadfail_controller.relaxed_hover.policy import RelaxedHoverController
 from quadfail_eval.runner import run_scenario
 from quadfail_core.scenario import load_scenario
 from quadfail_core.faults import RotorFault
-from quadfail_sim.dynamics import derivative, pack_vehicle, rotation_body_to_ned
+from quadfail_core.kinematics import rotation_body_to_ned
+from quadfail_sim.dynamics import derivative, pack_vehicle
 from quadfail_core.vehicle import load_vehicle
 from quadfail_sim.simulator import GROUND, BatchSimulator
 from quadfail_core.state import XN, YN, ZN

@@ -1,5 +1,5 @@
-# `quadfail compare paper`: the paper's cases and ours, every controller. The README's comparison
-# table is this suite's output.
+# `quadfail compare paper`: the paper's cases and ours, every controller. The README's headline
+# table and docs/results.md are this suite's output.
 name: paper
 description: the nominal-only baseline, the paper's DP search, our DP table, DDPG and the model-based relaxed hover
 controllers: [baseline, dp-paper, dp, ddpg, relaxed-hover]
