@@ -72,13 +72,17 @@ def time_controller(name: str, calls: int) -> dict:
     result = {"controller": name, **percentiles(times)}
     if name == "dp":
         from quadfail_controller.dp import kernels
+        from quadfail_controller.dp.policy import DPController
+        from quadfail_controller.fault_tolerant import lost_rotors
 
-        out, failed, work = np.empty((1, 4)), np.empty(1, dtype=np.int64), np.empty(24)
+        assert isinstance(ctrl, DPController)
+        out, work = np.empty((1, 4)), np.empty(24)
+        lost = lost_rotors(health)  # read from the health before the clock starts: the law alone is timed
         law = np.empty(calls, dtype=np.int64)
         for k in range(calls):
-            s, h = states[k % 1000:k % 1000 + 1], health[k % 1000:k % 1000 + 1]
+            s, f = states[k % 1000:k % 1000 + 1], lost[k % 1000:k % 1000 + 1]
             t0 = clock()
-            kernels.dp_act(s, h, True, 3, 0.5, ctrl.params, *ctrl.att, *ctrl.alt, out, failed, work)
+            kernels.dp_batch(s, f, ctrl.params, *ctrl.att, *ctrl.alt, out, work)
             law[k] = clock() - t0
         result["compiled_law"] = percentiles(law)
     if name == "ddpg":
@@ -90,17 +94,19 @@ def time_controller(name: str, calls: int) -> dict:
 
 def ddpg_compiled_law(ctrl, states, health, calls: int) -> dict:
     """The DDPG kernel alone (features, symmetry frame, MLP, mixing) on one state, without `act`'s wrapper."""
-    from quadfail_controller import ddpg_policy as dp
+    from quadfail_controller.ddpg import kernels
+    from quadfail_controller.fault_tolerant import lost_rotors
 
-    out, failed = np.empty((1, 4)), np.empty(1, dtype=np.int64)
+    out = np.empty((1, 4))
+    lost = lost_rotors(health)  # read from the health before the clock starts: the policy alone is timed
     law = np.empty(calls, dtype=np.int64)
     clock = time.perf_counter_ns
     for k in range(calls):
-        s, h = states[k % 1000:k % 1000 + 1], health[k % 1000:k % 1000 + 1]
+        s, f = states[k % 1000:k % 1000 + 1], lost[k % 1000:k % 1000 + 1]
         t0 = clock()
-        dp._failed_rotors(h, dp.FAILED_BELOW, failed)
-        dp._policy_batch(s, failed, ctrl._target_alt, ctrl._sdiag, ctrl._dets, ctrl._perms, ctrl._offset, ctrl._scale,
-                         ctrl._clip, ctrl.policy.flat, ctrl.policy.sizes, ctrl._lo, ctrl._hi, ctrl._lo, out)
+        kernels.policy_batch(s, f, ctrl._target_alt, ctrl._sdiag, ctrl._dets, ctrl._perms, ctrl._offset,
+                             ctrl._scale, ctrl._clip, ctrl.policy.flat, ctrl.policy.sizes, ctrl._lo, ctrl._hi, ctrl._lo,
+                             out)
         law[k] = clock() - t0
     return percentiles(law)
 

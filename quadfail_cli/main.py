@@ -181,12 +181,12 @@ def cmd_dp(args: argparse.Namespace) -> int:
 
 
 def cmd_ddpg(args: argparse.Namespace) -> int:
-    from quadfail_controller.ddpg_policy import PolicyFileError
+    from quadfail_controller.ddpg.policy_file import PolicyFileError
 
     if args.ddpg_command == "info":
         import json
 
-        from quadfail_controller.ddpg_policy import load_policy, shipped_policy_path
+        from quadfail_controller.ddpg.policy_file import load_policy, shipped_policy_path
 
         try:
             policy = load_policy(args.policy or shipped_policy_path())
@@ -202,7 +202,7 @@ def cmd_ddpg(args: argparse.Namespace) -> int:
         print(json.dumps({"final_eval": t.get("final_eval"), "code_version": meta.get("code_version")}, indent=1))
         return 0
 
-    from quadfail_controller.ddpg import Config, train
+    from quadfail_controller.ddpg.train import Config, train
 
     cfg = Config.from_yaml(args.config) if args.config else Config()
     if args.seed is not None:

@@ -18,9 +18,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from quadfail_controller.base import Controller, Observation
+from quadfail_core.compiled import njit
+from quadfail_core.kinematics import body_to_ned
 from quadfail_core.target import Target
 from quadfail_core.vehicle import Vehicle
 
@@ -81,12 +82,8 @@ def pack_target(p: np.ndarray, target: Target) -> None:
 @njit(cache=True, error_model="numpy")
 def _baseline_law(s, integral, period, p, out):
     """One vehicle: state s (12,), altitude-error integral (updated in place at integral[0]), command out (4,)."""
-    u, v, w, rp, rq, rr, phi, theta, psi = s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8]
-    cph, sph, cth, sth, cps, sps = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta), math.cos(psi), math.sin(psi)
-    # C_body->NED, ZYX
-    r00, r01, r02 = cth * cps, sph * sth * cps - cph * sps, cph * sth * cps + sph * sps
-    r10, r11, r12 = cth * sps, sph * sth * sps + cph * cps, cph * sth * sps - sph * cps
-    r20, r21, r22 = -sth, sph * cth, cph * cth
+    u, v, w, rp, rq, rr = s[0], s[1], s[2], s[3], s[4], s[5]
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = body_to_ned(s[6], s[7], s[8])  # C_body->NED, ZYX
     vn = r00 * u + r01 * v + r02 * w
     ve = r10 * u + r11 * v + r12 * w
     vd = r20 * u + r21 * v + r22 * w
@@ -133,18 +130,6 @@ def _baseline_law(s, integral, period, p, out):
 def _baseline_batch(states, integrals, period, p, out):
     for k in range(states.shape[0]):
         _baseline_law(states[k], integrals[k], period, p, out[k])
-
-
-def spin_up_weak_rotors(rotor_speed_cmd: np.ndarray, health: np.ndarray | None, max_speed_radps: float,
-                        lost_below: float) -> np.ndarray:
-    """The nominal command for rotors known to be weakened but not lost (lost_below <= e < 1): thrust
-    goes as e * Omega^2, so Omega / sqrt(e) gives the thrust the law asked of the rotor, up to the motor
-    limit. The fault-tolerant controllers fly their nominal branch through this when told of health."""
-    if health is None or not ((health < 1.0) & (health >= lost_below)).any():
-        return rotor_speed_cmd
-    weak = (health < 1.0) & (health >= lost_below)
-    speed_up = np.where(weak, 1.0 / np.sqrt(np.where(weak, health, 1.0)), 1.0)
-    return np.minimum(rotor_speed_cmd * speed_up, max_speed_radps)
 
 
 class BaselineController(Controller):

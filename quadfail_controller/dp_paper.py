@@ -13,7 +13,9 @@ table controller exists to avoid.
 
 The controller does not measure rotor speeds; it carries the model's rotor speeds after the chosen
 action as its estimate for the next period (exact where the model is). Vehicles with four healthy
-rotors are flown by `baseline`.
+rotors are flown by `baseline`, as the paper's: without the spin-up of weakened rotors, and where the
+scenario does not tell the rotor health no rotor is taken as lost. Which rotor is lost: the rule of
+`fault_tolerant.py` (`lost_rotors`).
 """
 
 from __future__ import annotations
@@ -23,13 +25,12 @@ import itertools
 import numpy as np
 
 from quadfail_controller.base import Controller, Observation
-from quadfail_core.target import Target
 from quadfail_controller.baseline import BaselineController
+from quadfail_controller.fault_tolerant import lost_rotors
 from quadfail_controller.reward import SwitchedReward
+from quadfail_core.target import Target
 from quadfail_core.vehicle import Vehicle
 from quadfail_sim.simulator import BatchSimulator
-
-LOST_BELOW = 0.5
 
 
 class PaperDPController(Controller):
@@ -49,7 +50,7 @@ class PaperDPController(Controller):
     def reset(self, n: int) -> None:
         self.baseline.reset(n)
         self.rotor_estimate = np.full((n, 4), self.vehicle.hover_rotor_speed_radps)
-        self._sim = None
+        self._sim: BatchSimulator | None = None
 
     def set_target(self, target: Target) -> None:
         super().set_target(target)  # the reward reads self.target
@@ -65,20 +66,21 @@ class PaperDPController(Controller):
         n = len(states)
         if self.rotor_estimate.shape[0] != n:
             self.reset(n)
-        health = np.ones((n, 4)) if obs.rotor_health is None else np.asarray(obs.rotor_health, dtype=float).reshape(n, 4)
-        worst = np.argmin(health, axis=1)
-        lost = health[np.arange(n), worst] < LOST_BELOW
+        told = obs.rotor_health is not None
+        health = np.asarray(obs.rotor_health, dtype=float).reshape(n, 4) if told else np.ones((n, 4))
+        worst = lost_rotors(health)
+        lost = worst >= 0
         out = self.baseline.act(obs, period_s) if not lost.all() else np.empty((n, 4))
         flying = np.flatnonzero(lost)
         if len(flying):
             a = len(self.combos)
             sim = self._simulator(len(flying) * a)
-            cmd = np.zeros((len(flying), a, 4))
+            per_vehicle = np.zeros((len(flying), a, 4))
             for j, k in enumerate(flying):
-                healthy = [i for i in range(4) if i != worst[k]]
-                cmd[j][:, healthy] = self.combos
-                cmd[j][:, worst[k]] = self.vehicle.rotor_speed_min_radps
-            cmd = cmd.reshape(-1, 4)
+                live = [i for i in range(4) if i != worst[k]]
+                per_vehicle[j][:, live] = self.combos
+                per_vehicle[j][:, worst[k]] = self.vehicle.rotor_speed_min_radps
+            cmd = per_vehicle.reshape(-1, 4)
             sim.reset(np.repeat(states[flying], a, axis=0), np.repeat(self.rotor_estimate[flying], a, axis=0))
             sim.set_effectiveness(np.repeat(health[flying], a, axis=0))
             sim.step(cmd, period_s)

@@ -51,7 +51,8 @@ random (no `randomize`, no noise); it is deterministic given its seed either way
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import gymnasium
 import numpy as np
@@ -59,13 +60,13 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from quadfail_core.target import Target
 from quadfail_controller.reward import Reward, get_reward
 from quadfail_core.faults import FaultSchedule, RotorFault
-from quadfail_core.vehicle import Vehicle, load_vehicle
-from quadfail_sim.simulator import DEFAULT_STEP_S, FLYING, TERMINATION_NAMES, BatchSimulator
 from quadfail_core.state import INDEX, N_ROTORS, N_STATES, PSI, STATE_NAMES, XN, YN, ZN, altitude
+from quadfail_core.target import Target
+from quadfail_core.vehicle import Vehicle, load_vehicle
 from quadfail_core.wire import observation_from_state
+from quadfail_sim.simulator import DEFAULT_STEP_S, FLYING, TERMINATION_NAMES, BatchSimulator
 
 ENV_ID = "QuadFail-v0"
 DEFAULT_FAULTS = (RotorFault(rotor=4, time_s=0.0, effectiveness=0.0),)  # the paper's case
@@ -242,6 +243,7 @@ class _BatchView:
     """What both environments expose of their `_Batch`."""
 
     _batch: _Batch
+    np_random: np.random.Generator  # gymnasium's, of the env
 
     @property
     def vehicle(self) -> Vehicle:
@@ -254,6 +256,38 @@ class _BatchView:
     @property
     def simulator(self) -> BatchSimulator:
         return self._batch.sim
+
+    @property
+    def max_periods(self) -> int:
+        """Control periods of an episode: it is truncated after this many."""
+        return self._batch.max_periods
+
+    def get_state(self) -> dict[str, Any]:
+        """Everything the env carries from one step to the next, as copies: the vehicles in flight (plant
+        state and rotor speeds "x", health "eff", termination, touchdowns, saturated-command counts), the
+        plant clock, each vehicle's episode start and periods flown, and the env's random generator.
+        numpy arrays, ints and the generator's state dict; `set_state` puts it back, so a run stopped and
+        resumed from it steps on exactly as if it had not stopped (training checkpoints)."""
+        b, sim = self._batch, self._batch.sim
+        return {"x": sim._x.copy(), "eff": sim.effectiveness.copy(), "termination": sim.termination.copy(),
+                "td_time": sim.touchdown.time_s.copy(), "td_speed": sim.touchdown.vertical_speed_mps.copy(),
+                "saturated": sim.saturated_commands.copy(), "steps": int(sim.steps),
+                "start_steps": b.start_steps.copy(), "periods": b.periods.copy(),
+                "np_random": self.np_random.bit_generator.state}
+
+    def set_state(self, state: Mapping[str, Any]) -> None:
+        """Restore what `get_state` returned (of an env of the same configuration)."""
+        b, sim = self._batch, self._batch.sim
+        sim._x = np.ascontiguousarray(np.array(state["x"], dtype=np.float64))
+        sim.set_effectiveness(np.array(state["eff"]))
+        sim.termination[:] = state["termination"]
+        sim.touchdown.time_s[:] = state["td_time"]
+        sim.touchdown.vertical_speed_mps[:] = state["td_speed"]
+        sim.saturated_commands[:] = state["saturated"]
+        sim.steps = int(state["steps"])
+        b.start_steps[:] = state["start_steps"]
+        b.periods[:] = state["periods"]
+        self.np_random.bit_generator.state = state["np_random"]
 
 
 class QuadFailEnv(_BatchView, gymnasium.Env):
@@ -274,7 +308,7 @@ class QuadFailEnv(_BatchView, gymnasium.Env):
         terminal_reward: added to the reward on the step that ends at the ground or tumbled.
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": []}  # noqa: RUF012  (gymnasium: an instance attribute with a class default)
 
     def __init__(self, vehicle: str | Vehicle = "hummingbird", faults: Sequence[RotorFault] | None = None,
                  target: Target | None = None, control_period_s: float = 0.01, step_s: float = DEFAULT_STEP_S,
@@ -311,7 +345,11 @@ def _single(info: dict[str, np.ndarray]) -> dict[str, Any]:
         item = value[0]
         if key in _PARTIAL_KEYS and np.isnan(item):
             continue
-        out[key] = item.copy() if isinstance(item, np.ndarray) else (item.item() if isinstance(item, np.generic) else item)
+        if isinstance(item, np.ndarray):
+            item = item.copy()
+        elif isinstance(item, np.generic):
+            item = item.item()
+        out[key] = item
     return out
 
 
@@ -329,7 +367,7 @@ class QuadFailVectorEnv(_BatchView, VectorEnv):
     Same arguments as `QuadFailEnv` plus `num_envs`; see the module docstring.
     """
 
-    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}  # noqa: RUF012  (as above)
 
     def __init__(self, num_envs: int = 1, vehicle: str | Vehicle = "hummingbird",
                  faults: Sequence[RotorFault] | None = None, target: Target | None = None,

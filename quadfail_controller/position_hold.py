@@ -1,7 +1,7 @@
 """Position hold for the fault-tolerant laws (`dp`, `ddpg`): an outer loop that tilts their 'up'.
 
 Both laws steer the thrust axis to n = C_body->NED^T (0, 0, -1), the world 'up' seen in the body
-(`dp/frame.py`: the attitude table's state; `ddpg_policy.py`: the actor's first three features), and
+(`dp/frame.py`: the attitude table's state; `ddpg/kernels.py`: the actor's first three features), and
 neither knows position. Nothing in the attitude dynamics knows which world direction n stands for:
 n' = -w x n holds for any fixed world vector. So in flight each law is handed n = C^T d instead, d a
 desired thrust direction tilted toward where the vehicle should accelerate:
@@ -15,8 +15,7 @@ and altitude features read the true 'up'), so once the thrust axis is on d the h
 m g tan(tilt(d)) = m a_xy and the translation is a double integrator closed by a PD law: natural
 frequency sqrt(Kp), damping Kd / (2 sqrt(Kp)). Position errors and d are world-frame; the symmetry
 frame S of the lost rotor is a body-frame map applied to C^T d exactly as it was to the true up.
-The compiled kernels (`dp/kernels.thrust_direction_in_body`, `ddpg_policy._thrust_direction_in_body`)
-are two copies of the same few lines: numba's cache checks only the file a function lives in.
+Both laws' kernels compute d with the one compiled `quadfail_core.kinematics.thrust_direction_in_body`.
 
 Choices (`PositionHold`):
 - natural_frequency_radps 0.8: the DP attitude table puts the thrust axis on a stepped d within
@@ -77,4 +76,5 @@ class PositionHold:
         return np.array([target_x_m, target_y_m, self.kp, self.kd, self.max_accel_mps2(gravity_mps2), gravity_mps2])
 
 
+DEFAULT_HOLD = PositionHold()  # the controllers' default loop
 NO_HOLD = PositionHold(natural_frequency_radps=0.0)  # d = up: the law alone

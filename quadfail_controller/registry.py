@@ -8,7 +8,7 @@ plugin) adds itself with `@register(name)`.
 from __future__ import annotations
 
 import importlib
-from typing import Callable
+from collections.abc import Callable
 
 from quadfail_controller.base import Controller
 from quadfail_core.errors import UserError
@@ -21,7 +21,7 @@ BUILTIN = {
     "baseline": "quadfail_controller.baseline:BaselineController",
     "dp": "quadfail_controller.dp.policy:DPController",
     "dp-paper": "quadfail_controller.dp_paper:PaperDPController",
-    "ddpg": "quadfail_controller.ddpg_policy:DDPGController",
+    "ddpg": "quadfail_controller.ddpg.policy:DDPGController",
     "relaxed-hover": "quadfail_controller.relaxed_hover.policy:RelaxedHoverController",
 }
 _ADDED: dict[str, ControllerFactory] = {}

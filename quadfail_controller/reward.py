@@ -17,13 +17,14 @@ below are ours, each a field of a frozen dataclass so that a variant is `replace
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, Union
 
 import numpy as np
 
+from quadfail_core.state import N_STATES, PHI, THETA, ZN, P, Q, R, U, V, W, altitude
 from quadfail_core.target import Target
-from quadfail_core.state import N_STATES, P, Q, R, ZN, altitude
 
 Reward = Callable[[np.ndarray, np.ndarray, np.ndarray, Target], np.ndarray]
 
@@ -84,6 +85,52 @@ class SwitchedReward:
                         -self.yaw_rate_weight * yaw_rate)
 
 
+@dataclass(frozen=True)
+class HoverReward:
+    """Dense reward for the spinning three-rotor hover, on the true next state (never positive):
+
+        r = -(w_alt |dz| + w_climb |climb| + w_tilt_rate |w_perp| + w_drift |v_h| + w_tilt tilt)
+                                                    (each of the first four capped at `cap`)
+
+    dz altitude error [m], climb vertical speed [m/s], w_perp the part of the body rate that moves the
+    world 'up' direction in the body (w - (w . n) n: zero in any steady spin, relaxed hovers included,
+    so the spin itself is free), v_h horizontal speed [m/s], tilt the angle [rad] of the thrust axis
+    (body -z) from the vertical: it prefers the upright spin (the opposite rotor idle, which is this
+    vehicle's static three-rotor balance) to a tilted relaxed hover, and penalises at once what a
+    moment would do a second later. A crash is the env's terminal_reward. DDPG trains on it
+    (`reward: hover` in config/ddpg/default.yaml, weights from `reward_params`); it is not in REWARDS.
+    """
+
+    altitude_weight: float = 0.2
+    climb_weight: float = 0.1
+    tilt_rate_weight: float = 0.05
+    drift_weight: float = 0.01
+    tilt_weight: float = 0.0
+    cap: float = 10.0
+
+    @property
+    def worst(self) -> float:
+        """The lowest reward of one step."""
+        return -(self.cap * (self.altitude_weight + self.climb_weight + self.tilt_rate_weight + self.drift_weight)
+                 + math.pi * self.tilt_weight)
+
+    def __call__(self, state, action, next_state, target: Target) -> np.ndarray:
+        s = _states(next_state)
+        sth, cth = np.sin(s[:, THETA]), np.cos(s[:, THETA])
+        sph, cph = np.sin(s[:, PHI]), np.cos(s[:, PHI])
+        n = np.stack([sth, -sph * cth, -cph * cth], axis=1)
+        v, w = s[:, [U, V, W]], s[:, [P, Q, R]]
+        climb = np.sum(n * v, axis=1)
+        w_perp = np.linalg.norm(w - np.sum(w * n, axis=1, keepdims=True) * n, axis=1)
+        v_h = np.linalg.norm(v - climb[:, None] * n, axis=1)
+        dz = -s[:, ZN] - target.altitude_m
+        tilt = np.arccos(np.clip(-n[:, 2], -1.0, 1.0))  # angle of body -z (the thrust axis) from world up
+        c = self.cap
+        return -(self.altitude_weight * np.minimum(np.abs(dz), c) + self.climb_weight * np.minimum(np.abs(climb), c)
+                 + self.tilt_rate_weight * np.minimum(w_perp, c) + self.drift_weight * np.minimum(v_h, c)
+                 + self.tilt_weight * tilt)
+
+
 altitude_rate_reward = AltitudeRateReward()
 switched_reward = SwitchedReward()
 
@@ -93,7 +140,7 @@ REWARDS: dict[str, Reward] = {
 }
 
 
-def get_reward(reward: Union[str, Reward]) -> Reward:
+def get_reward(reward: str | Reward) -> Reward:
     """A reward by name (a key of REWARDS) or the callable itself."""
     if callable(reward):
         return reward

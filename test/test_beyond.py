@@ -133,7 +133,7 @@ def test_a_suite_with_an_unknown_controller_or_scenario_is_refused(tmp_path):
 
 
 def test_weakened_rotors_are_spun_up_and_lost_ones_left_alone():
-    from quadfail_controller.baseline import spin_up_weak_rotors
+    from quadfail_controller.fault_tolerant import spin_up_weak_rotors
 
     cmd = np.full((2, 4), 400.0)
     health = np.array([[1.0, 1.0, 1.0, 0.64], [1.0, 1.0, 0.2, 1.0]])

@@ -19,10 +19,11 @@ from quadfail_controller.base import Observation
 from quadfail_controller.registry import make_controller
 from quadfail_core.target import Target
 from quadfail_controller.baseline import BaselineController
-from quadfail_controller.ddpg import Actor, Config, HoverReward, evaluate, make_policy, train
-from quadfail_controller.ddpg_policy import (
-    DDPGController, PolicyFileError, load_policy, save_policy, shipped_policy_path, symmetry_frames,
-)
+from quadfail_controller.ddpg.policy import DDPGController
+from quadfail_controller.ddpg.policy_file import PolicyFileError, load_policy, save_policy, shipped_policy_path
+from quadfail_controller.ddpg.train import Actor, Config, evaluate, make_policy, train
+from quadfail_controller.reward import HoverReward
+from quadfail_controller.symmetry import symmetry_frames
 from quadfail_eval.runner import run_scenario
 from quadfail_core.scenario import load_scenario
 from quadfail_core.vehicle import load_vehicle
@@ -113,7 +114,7 @@ def test_config_refuses_unknown_and_mistyped_keys():
 
 def test_n_step_transitions():
     """Vehicle 0 flies on, vehicle 1 terminates after 2 steps: returns, next states, discounts."""
-    from quadfail_controller.ddpg import NStep, ReplayBuffer
+    from quadfail_controller.ddpg.train import NStep, ReplayBuffer
 
     g, n = 0.5, 3
     buf = ReplayBuffer(100)
@@ -259,7 +260,7 @@ def test_pickled_code_is_refused_without_running(tmp_path):
     raw = tmp_path / "raw.pt"
     raw.write_bytes(pickle.dumps({"format": "quadfail.ddpg_policy", "x": _Payload(marker)}))
     # the attacker also writes a matching sidecar, so only the unpickler stands in the way
-    from quadfail_controller.ddpg_policy import file_sha256
+    from quadfail_controller.ddpg.policy_file import file_sha256
     for path in (evil, raw):
         path.with_suffix(".json").write_text(json.dumps({"file_sha256": file_sha256(path)}))
         with pytest.raises(PolicyFileError, match="weights-only unpickler refused it, and nothing in it was run"):
@@ -280,17 +281,18 @@ def test_pickled_code_is_refused_without_running(tmp_path):
 
 def test_symmetry_frames_of_the_hummingbird():
     frames = symmetry_frames(HUMMINGBIRD)
-    for f in frames:
+    assert sorted(frames) == [1, 2, 3, 4]
+    for f in frames.values():
         assert f.perm[f.failed_rotor - 1] == 3  # the failed rotor plays canonical rotor 4
         assert sorted(f.perm) == [0, 1, 2, 3]
-    assert list(frames[3].diag) == [1, 1, 1]
-    assert frames[2].det == 1.0 and frames[0].det == -1.0 and frames[1].det == -1.0
+    assert list(frames[4].diag) == [1, 1, 1]
+    assert frames[3].det == 1.0 and frames[1].det == -1.0 and frames[2].det == -1.0
 
 
 @pytest.mark.parametrize("rotor", [1, 2, 3])
 def test_each_rotor_loss_flies_as_the_mirror_image_of_rotor_4(rotor):
     """Loss of rotor k from state x flies, through S_k, exactly as the loss of rotor 4 from S_k x."""
-    frame = symmetry_frames(HUMMINGBIRD)[rotor - 1]
+    frame = symmetry_frames(HUMMINGBIRD)[rotor]
     base = load_scenario("table3/ic4_phi_rotor4")
     x = base.initial_state.copy()
     x[[INDEX[k] for k in ("U", "V", "W", "P", "Q", "R", "phi", "theta")]] = [1.0, -2.0, 0.5, 0.2, -0.1, 0.05, 0.2, -0.1]

@@ -9,8 +9,9 @@ import pytest
 from quadfail_cli.main import main as quadfail
 from quadfail_controller.base import Controller, Observation
 from quadfail_controller.registry import available_controllers, make_controller
+from quadfail_controller.symmetry import symmetry_transform
 from quadfail_controller.dp import kernels
-from quadfail_controller.dp.frame import reduced_attitude, state_from_reduced, symmetry_transform
+from quadfail_controller.dp.frame import reduced_attitude, state_from_reduced
 from quadfail_controller.dp.policy import DPController, default_table_path
 from quadfail_controller.dp.table import TableError, load_table
 from quadfail_eval.runner import run_scenario

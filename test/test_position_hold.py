@@ -6,11 +6,12 @@ import math
 import numpy as np
 import pytest
 
-from quadfail_controller import ddpg_policy
 from quadfail_controller.base import Observation
 from quadfail_core.target import Target
-from quadfail_controller.ddpg_policy import DDPGController
+from quadfail_controller.ddpg import kernels as ddpg_kernels
+from quadfail_controller.ddpg.policy import DDPGController
 from quadfail_controller.dp import kernels
+from quadfail_core import kinematics
 from quadfail_controller.dp.policy import DPController
 from quadfail_controller.position_hold import NO_HOLD, PositionHold
 from quadfail_eval.runner import run_scenario
@@ -88,10 +89,25 @@ def random_states(n: int, seed: int = 3) -> np.ndarray:
 
 
 def dp_direction(ctrl: DPController, state: np.ndarray) -> np.ndarray:
-    return np.array(kernels.thrust_direction_in_body(state, ctrl.params))
+    p = ctrl.params
+    return np.array(kinematics.thrust_direction_in_body(state, p[kernels.TARGET_X], p[kernels.TARGET_Y],
+                                                        p[kernels.HOLD_KP], p[kernels.HOLD_KD],
+                                                        p[kernels.HOLD_MAX_ACCEL], p[kernels.GRAVITY]))
 
 
-def test_both_kernels_give_the_same_direction_within_the_tilt_limit(vehicle):
+def reference_direction(hold: PositionHold, target: Target, state: np.ndarray, gravity: float) -> np.ndarray:
+    """C^T d in numpy, from the rotation matrix: what the compiled kernel computes."""
+    c = kinematics.rotation_body_to_ned(*state[6:9])
+    v = c @ state[0:3]
+    a = hold.kp * (np.array([target.x_m, target.y_m]) - state[9:11]) - hold.kd * v[:2]
+    a *= min(1.0, hold.max_accel_mps2(gravity) / np.linalg.norm(a))
+    d = np.array([a[0], a[1], -gravity])
+    return c.T @ (d / np.linalg.norm(d))
+
+
+def test_both_laws_ask_for_the_same_direction_within_the_tilt_limit(vehicle):
+    """dp's packed law parameters and ddpg's packed hold vector give the one kernel the same loop, and
+    it computes the loop of position_hold.py."""
     hold = PositionHold(natural_frequency_radps=0.6, damping=0.9, max_tilt_rad=0.15)
     target = Target(100.0, 1.5, -2.5, 0.0)
     dp = DPController(vehicle, target, hold=hold)
@@ -99,7 +115,8 @@ def test_both_kernels_give_the_same_direction_within_the_tilt_limit(vehicle):
     tilts = []
     for s in random_states(200):
         n_dp = dp_direction(dp, s)
-        np.testing.assert_allclose(np.array(ddpg_policy._thrust_direction_in_body(s, packed)), n_dp, rtol=0, atol=1e-15)
+        np.testing.assert_array_equal(np.array(kinematics.thrust_direction_in_body(s, *packed)), n_dp)
+        np.testing.assert_allclose(reference_direction(hold, target, s, vehicle.gravity_mps2), n_dp, rtol=0, atol=1e-14)
         assert abs(np.linalg.norm(n_dp) - 1.0) < 1e-12
         phi, theta = s[6], s[7]
         up = np.array([np.sin(theta), -np.sin(phi) * np.cos(theta), -np.cos(phi) * np.cos(theta)])
@@ -142,7 +159,7 @@ def test_loop_off_is_the_law_alone(vehicle):
     ddpg = DDPGController(vehicle, target, hold=NO_HOLD)
     ddpg.reset(64)
     bare = np.empty((64, 4))  # the policy kernel without a hold vector: the world up in its features
-    ddpg_policy._policy_batch(states, np.arange(64) % 4, ddpg._target_alt, ddpg._sdiag, ddpg._dets, ddpg._perms,
+    ddpg_kernels.policy_batch(states, np.arange(64) % 4, ddpg._target_alt, ddpg._sdiag, ddpg._dets, ddpg._perms,
                               ddpg._offset, ddpg._scale, ddpg._clip, ddpg.policy.flat, ddpg.policy.sizes, ddpg._lo,
                               ddpg._hi, ddpg._lo, bare)
     np.testing.assert_array_equal(ddpg.act(Observation(0.0, states, health), 0.01), bare)

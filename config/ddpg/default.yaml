@@ -1,5 +1,5 @@
 # DDPG training config for `quadfail ddpg train --config config/ddpg/default.yaml`.
-# Every key is a field of quadfail_controller.ddpg.Config (unknown keys are refused); unset keys keep
+# Every key is a field of quadfail_controller.ddpg.train.Config (unknown keys are refused); unset keys keep
 # their defaults there. The shipped policy (models/ddpg/policy.pt) was trained with this file; its
 # metadata records the full resolved config, the seed and the code version.
 seed: 1

@@ -3,17 +3,17 @@ hyper-parameter in `Config`, the algorithm readable top to bottom in `train`.
 
 The paper's ingredients, all here: actor and critic MLPs (ReLU hidden layers; the actor's sigmoid
 output scaled to the rotor-speed range), a replay buffer, soft target updates, Ornstein-Uhlenbeck
-exploration noise, normalised states (fixed scales, `ddpg_policy.FEATURES`), and reward switching
+exploration noise, normalised states (fixed scales, `kernels.FEATURES`), and reward switching
 (`reward: switched`, the paper's eq. 13-14, from `quadfail_controller.reward`). What we add, and why:
 
-- Rotation-invariant features and the rotor symmetry (see `ddpg_policy`): the policy is trained for
+- Rotation-invariant features and the rotor symmetry (`kernels`, `../symmetry.py`): the policy is trained for
   rotor 4 lost and flies any rotor's loss through a body-frame symmetry.
 - A trim start (residual learning): the actor's last layer starts with small weights and biases at
   the logit of a trim (the two rotors beside the failed one at half the weight each, the opposite
   one nearly off), so the initial policy is "action = trim + learned correction" and DDPG refines a
   policy that already flies for a while instead of searching from a tumble.
-- A dense hover reward (`HoverReward`) and a terminal penalty for a crash (ground or tumble): the
-  paper's rewards are never positive, so without the penalty crashing early pays.
+- A dense hover reward (`quadfail_controller.reward.HoverReward`) and a terminal penalty for a crash
+  (ground or tumble): the paper's rewards are never positive, so without the penalty crashing early pays.
 - Many vehicles at once: `QuadFailVectorEnv` steps `num_envs` vehicles through one compiled
   simulator, so experience costs microseconds per transition; each vector step stores num_envs
   transitions and makes `updates_per_step` gradient updates.
@@ -44,6 +44,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import hashlib
+import itertools
 import math
 import os
 import platform
@@ -61,17 +62,19 @@ import torch.nn.functional as F
 import yaml
 
 from quadfail_controller.base import Observation
-from quadfail_core.target import Target
+from quadfail_controller.ddpg import checkpoint
+from quadfail_controller.ddpg.kernels import N_FEATURES, N_OUTPUTS, canonical_features
+from quadfail_controller.ddpg.policy import DDPGController
+from quadfail_controller.ddpg.policy_file import Policy, policy_from_parts, save_policy, spec_metadata
+from quadfail_controller.env import QuadFailVectorEnv
 from quadfail_controller.position_hold import NO_HOLD
-from quadfail_controller.ddpg_policy import (
-    CANONICAL_FAILED_ROTOR, N_FEATURES, N_OUTPUTS, DDPGController, Policy, canonical_features, policy_from_parts,
-    save_policy, spec_metadata,
-)
-from quadfail_controller.reward import get_reward
-from quadfail_core.faults import RotorFault
+from quadfail_controller.reward import HoverReward, get_reward
+from quadfail_controller.symmetry import CANONICAL_ROTOR
 from quadfail_core.errors import ConfigError
+from quadfail_core.faults import RotorFault
+from quadfail_core.state import INDEX, N_ROTORS, ZN
+from quadfail_core.target import Target
 from quadfail_core.vehicle import Vehicle, load_vehicle
-from quadfail_core.state import INDEX, N_ROTORS, P, PHI, Q, R, THETA, U, V, W, ZN
 
 PAPER_EPISODE_S = 170.0  # the paper's DDPG episode length, for "episode equivalents"
 PAPER_EPISODES = 130_000
@@ -146,7 +149,7 @@ class Config:
     log_every_steps: int = 500  # vector steps
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any], source: str = "<config>") -> "Config":
+    def from_dict(cls, data: dict[str, Any], source: str = "<config>") -> Config:
         if not isinstance(data, dict):
             raise ConfigError(f"{source}: a DDPG config must be a mapping")
         known = {f.name: f for f in dataclasses.fields(cls)}
@@ -168,7 +171,7 @@ class Config:
         return cfg
 
     @classmethod
-    def from_yaml(cls, path: Path | str) -> "Config":
+    def from_yaml(cls, path: Path | str) -> Config:
         path = Path(path)
         try:
             data = yaml.safe_load(path.read_text()) or {}
@@ -177,8 +180,8 @@ class Config:
         return cls.from_dict(data, str(path))
 
     def validate(self, source: str = "<config>") -> None:
-        for name in ("num_envs", "batch_size", "buffer_size", "eval_runs", "updates_per_step", "policy_frequency", "n_step",
-                     "eval_every_updates", "torch_threads", "stop_consecutive", "log_every_steps"):
+        for name in ("num_envs", "batch_size", "buffer_size", "eval_runs", "updates_per_step", "policy_frequency",
+                     "n_step", "eval_every_updates", "torch_threads", "stop_consecutive", "log_every_steps"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{source}: field {name!r} must be at least 1")
         if not 0.0 < self.gamma < 1.0 or not 0.0 < self.tau <= 1.0:
@@ -187,8 +190,8 @@ class Config:
             for key, value in getattr(self, name).items():
                 if key not in INDEX:
                     raise ConfigError(f"{source}: field '{name}.{key}' is not a state name")
-                if (not isinstance(value, list) or len(value) != 2 or not all(isinstance(v, (int, float)) for v in value)
-                        or value[0] > value[1]):
+                if (not isinstance(value, list) or len(value) != 2
+                        or not all(isinstance(v, (int, float)) for v in value) or value[0] > value[1]):
                     raise ConfigError(f"{source}: field '{name}.{key}' must be [low, high]")
         if self.reward != "hover":
             get_reward(self.reward)  # KeyError names the choices
@@ -210,58 +213,13 @@ class Config:
 # Reward
 # ----------------------------------------------------------------------------------------------
 
-@dataclass(frozen=True)
-class HoverReward:
-    """Dense reward for the spinning three-rotor hover, on the true next state (never positive):
-
-        r = -(w_alt |dz| + w_climb |climb| + w_tilt_rate |w_perp| + w_drift |v_h| + w_tilt tilt)
-                                                    (each of the first four capped at `cap`)
-
-    dz altitude error [m], climb vertical speed [m/s], w_perp the part of the body rate that moves the
-    world 'up' direction in the body (w - (w . n) n: zero in any steady spin, relaxed hovers included,
-    so the spin itself is free), v_h horizontal speed [m/s], tilt the angle [rad] of the thrust axis
-    (body -z) from the vertical: it prefers the upright spin (the opposite rotor idle, which is this
-    vehicle's static three-rotor balance) to a tilted relaxed hover, and penalises at once what a
-    moment would do a second later. A crash is the env's terminal_reward.
-    """
-
-    altitude_weight: float = 0.2
-    climb_weight: float = 0.1
-    tilt_rate_weight: float = 0.05
-    drift_weight: float = 0.01
-    tilt_weight: float = 0.0
-    cap: float = 10.0
-
-    @property
-    def worst(self) -> float:
-        """The lowest reward of one step."""
-        return -(self.cap * (self.altitude_weight + self.climb_weight + self.tilt_rate_weight + self.drift_weight)
-                 + math.pi * self.tilt_weight)
-
-    def __call__(self, state, action, next_state, target: Target) -> np.ndarray:
-        s = np.asarray(next_state, dtype=np.float64).reshape(-1, 12)
-        sth, cth = np.sin(s[:, THETA]), np.cos(s[:, THETA])
-        sph, cph = np.sin(s[:, PHI]), np.cos(s[:, PHI])
-        n = np.stack([sth, -sph * cth, -cph * cth], axis=1)
-        v, w = s[:, [U, V, W]], s[:, [P, Q, R]]
-        climb = np.sum(n * v, axis=1)
-        w_perp = np.linalg.norm(w - np.sum(w * n, axis=1, keepdims=True) * n, axis=1)
-        v_h = np.linalg.norm(v - climb[:, None] * n, axis=1)
-        dz = -s[:, ZN] - target.altitude_m
-        tilt = np.arccos(np.clip(-n[:, 2], -1.0, 1.0))  # angle of body -z (the thrust axis) from world up
-        c = self.cap
-        return -(self.altitude_weight * np.minimum(np.abs(dz), c) + self.climb_weight * np.minimum(np.abs(climb), c)
-                 + self.tilt_rate_weight * np.minimum(w_perp, c) + self.drift_weight * np.minimum(v_h, c)
-                 + self.tilt_weight * tilt)
-
-
 def make_reward(cfg: Config):
     return HoverReward(**cfg.reward_params) if cfg.reward == "hover" else get_reward(cfg.reward)
 
 
 def reward_record(cfg: Config) -> dict[str, Any]:
     r = make_reward(cfg)
-    params = dataclasses.asdict(r) if dataclasses.is_dataclass(r) else {}
+    params = dataclasses.asdict(r) if dataclasses.is_dataclass(r) and not isinstance(r, type) else {}
     return {"name": cfg.reward, "class": type(r).__name__, "params": params, "terminal_reward": cfg.terminal_reward,
             "gamma": cfg.gamma}
 
@@ -284,11 +242,12 @@ class Actor(nn.Module):
         super().__init__()
         sizes = [N_FEATURES, *hidden, N_OUTPUTS]
         mods: list[nn.Module] = []
-        for a, b in zip(sizes[:-1], sizes[1:]):
+        for a, b in itertools.pairwise(sizes):
             mods += [nn.Linear(a, b), nn.ReLU()]
         self.layers = nn.Sequential(*mods[:-1])
         if trim is not None:
             last = self.layers[-1]
+            assert isinstance(last, nn.Linear)
             with torch.no_grad():
                 last.weight.mul_(init_scale)
                 t = torch.as_tensor(np.clip(trim, 1e-4, 1 - 1e-4), dtype=torch.float32)
@@ -310,7 +269,7 @@ class Critic(nn.Module):
         super().__init__()
         sizes = [N_FEATURES + N_OUTPUTS, *hidden, 1]
         mods: list[nn.Module] = []
-        for a, b in zip(sizes[:-1], sizes[1:]):
+        for a, b in itertools.pairwise(sizes):
             mods += [nn.Linear(a, b), nn.ReLU()]
         self.layers = nn.Sequential(*mods[:-1])
         centre = np.full(N_OUTPUTS, 0.5) if trim is None else np.asarray(trim, dtype=np.float64)
@@ -358,7 +317,7 @@ class ReplayBuffer:
         if n == 0:
             return
         idx = (self.pos + np.arange(n)) % self.capacity
-        for name, value in zip(self.FIELDS, (obs, act, rew, next_obs, term, disc)):
+        for name, value in zip(self.FIELDS, (obs, act, rew, next_obs, term, disc), strict=True):
             getattr(self, name)[idx] = value
         self.pos = (self.pos + n) % self.capacity
         self.size = min(self.size + n, self.capacity)
@@ -437,15 +396,15 @@ def actor_tensors(actor: Actor) -> dict[str, torch.Tensor]:
 
 
 def code_version() -> dict[str, Any]:
-    here = Path(__file__).resolve().parent
-    files = {name: hashlib.sha256((here / name).read_bytes()).hexdigest()[:16] for name in ("ddpg.py", "ddpg_policy.py")}
+    here = Path(__file__).resolve().parent  # quadfail_controller/ddpg
+    files = {f"ddpg/{path.name}": hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+             for path in sorted(here.glob("*.py"))}
     out: dict[str, Any] = {"files_sha256_16": files}
     try:
         root = here.parent
         out["git_commit"] = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
                                            timeout=10).stdout.strip() or None
-        dirty = subprocess.run(["git", "status", "--porcelain", "--", "quadfail_controller/ddpg.py",
-                                "quadfail_controller/ddpg_policy.py"], cwd=root, capture_output=True, text=True,
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "ddpg"], cwd=root, capture_output=True, text=True,
                                timeout=10).stdout.strip()
         out["ddpg_files_uncommitted"] = bool(dirty)
     except (OSError, subprocess.SubprocessError):
@@ -470,15 +429,14 @@ class EvalResult:
     crashed: int
 
 
-def make_env(cfg: Config, vehicle: Vehicle, n: int, duration_s: float, randomize: dict[str, list[float]]):
-    from quadfail_controller.env import QuadFailVectorEnv
-
+def make_env(cfg: Config, vehicle: Vehicle, n: int, duration_s: float,
+             randomize: dict[str, list[float]]) -> QuadFailVectorEnv:
     alt = cfg.target_altitude_m
     nominal = {name: 0.0 for name in INDEX}
     nominal["Zn"] = -alt
     absolute = {k: (nominal[k] + lo, nominal[k] + hi) for k, (lo, hi) in randomize.items()}
     return QuadFailVectorEnv(
-        num_envs=n, vehicle=vehicle, faults=[RotorFault(rotor=CANONICAL_FAILED_ROTOR, time_s=0.0, effectiveness=0.0)],
+        num_envs=n, vehicle=vehicle, faults=[RotorFault(rotor=CANONICAL_ROTOR, time_s=0.0, effectiveness=0.0)],
         target=Target(altitude_m=alt), control_period_s=1.0 / cfg.control_rate_hz, duration_s=duration_s,
         reward=make_reward(cfg), initial_state={"Zn": -alt}, randomize=absolute, terminal_reward=cfg.terminal_reward)
 
@@ -495,7 +453,7 @@ def evaluate(policy: Policy, cfg: Config, vehicle: Vehicle, runs: int | None = N
     ctrl = DDPGController(vehicle, target, policy=policy, hold=NO_HOLD)
     ctrl.reset(runs)
     obs, _ = env.reset(seed=cfg.eval_seed if seed is None else seed)
-    health = np.tile(np.eye(N_ROTORS)[CANONICAL_FAILED_ROTOR - 1] * -1 + 1, (runs, 1))
+    health = np.tile(np.eye(N_ROTORS)[CANONICAL_ROTOR - 1] * -1 + 1, (runs, 1))
     period = 1.0 / cfg.control_rate_hz
     ret, alive = np.zeros(runs), np.ones(runs, bool)
     left, crashed, worst = np.zeros(runs, bool), np.zeros(runs, bool), np.zeros(runs)
@@ -558,46 +516,6 @@ def _load_avg() -> list[float] | None:
         return None
 
 
-def _trim_csv(path: Path, key: str, upto: float) -> None:
-    """Drop rows logged after the checkpoint we resume from."""
-    if not path.exists():
-        return
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-        fields = rows[0].keys() if rows else None
-    if fields is None:
-        return
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(fields))
-        w.writeheader()
-        w.writerows(r for r in rows if float(r[key]) <= upto)
-
-
-def _env_state(env) -> dict[str, torch.Tensor | int]:
-    b, sim = env._batch, env._batch.sim
-    return {"x": torch.from_numpy(sim._x.copy()), "eff": torch.from_numpy(sim.effectiveness.copy()),
-            "termination": torch.from_numpy(sim.termination.copy()),
-            "td_time": torch.from_numpy(sim.touchdown.time_s.copy()),
-            "td_speed": torch.from_numpy(sim.touchdown.vertical_speed_mps.copy()),
-            "saturated": torch.from_numpy(sim.saturated_commands.copy()), "steps": int(sim.steps),
-            "start_steps": torch.from_numpy(b.start_steps.copy()), "periods": torch.from_numpy(b.periods.copy()),
-            "np_random": env.np_random.bit_generator.state}
-
-
-def _set_env_state(env, s) -> None:
-    b, sim = env._batch, env._batch.sim
-    sim._x = np.ascontiguousarray(s["x"].numpy().copy())
-    sim.set_effectiveness(s["eff"].numpy().copy())
-    sim.termination[:] = s["termination"].numpy()
-    sim.touchdown.time_s[:] = s["td_time"].numpy()
-    sim.touchdown.vertical_speed_mps[:] = s["td_speed"].numpy()
-    sim.saturated_commands[:] = s["saturated"].numpy()
-    sim.steps = int(s["steps"])
-    b.start_steps[:] = s["start_steps"].numpy()
-    b.periods[:] = s["periods"].numpy()
-    env.np_random.bit_generator.state = s["np_random"]
-
-
 def train(cfg: Config, out_dir: Path | str, resume: bool = False, progress: bool = True,
           initial_eval: bool = True, echo=print) -> TrainResult:
     """Train, log, checkpoint, evaluate, stop; write out_dir/policy.pt (+ .json), log.csv, training.png."""
@@ -605,7 +523,7 @@ def train(cfg: Config, out_dir: Path | str, resume: bool = False, progress: bool
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    ckpt_path, buf_path = out_dir / "checkpoint.pt", out_dir / "buffer.npz"
+    ckpt_path = out_dir / checkpoint.CHECKPOINT
     log_path, ep_path = out_dir / "log.csv", out_dir / "episodes.csv"
     t_start = time.perf_counter()
     if resume and not ckpt_path.exists():
@@ -626,7 +544,9 @@ def train(cfg: Config, out_dir: Path | str, resume: bool = False, progress: bool
     env = make_env(cfg, vehicle, n, cfg.episode_s, cfg.randomize)
     obs, _ = env.reset(seed=cfg.seed)
     # stagger the first episodes' ends, so that the vehicles do not all restart at once ever after
-    env._batch.periods[:] = rng.integers(0, env._batch.max_periods, n)
+    staggered = env.get_state()
+    staggered["periods"] = rng.integers(0, env.max_periods, n)
+    env.set_state(staggered)
     trim = trim_fractions(vehicle, cfg)
     actor = Actor(cfg.actor_hidden, trim, cfg.actor_init_scale)
     critic = Critic(cfg.critic_hidden, trim, cfg.critic_action_scale)
@@ -647,7 +567,7 @@ def train(cfg: Config, out_dir: Path | str, resume: bool = False, progress: bool
     losses = {"critic": float("nan"), "actor": float("nan"), "q": float("nan")}
 
     if resume:
-        ck = torch.load(ckpt_path, map_location="cpu", weights_only=True)
+        ck = checkpoint.load(out_dir)
         for mod, key in ((actor, "actor"), (critic, "critic"), (actor_t, "actor_t"), (critic_t, "critic_t"),
                          (actor_opt, "actor_opt"), (critic_opt, "critic_opt")):
             mod.load_state_dict(ck[key])
@@ -658,12 +578,12 @@ def train(cfg: Config, out_dir: Path | str, resume: bool = False, progress: bool
         noise.x = ck["noise"].numpy().copy()
         ep_ret, ep_len, ep_left = ck["ep_ret"].numpy().copy(), ck["ep_len"].numpy().copy(), ck["ep_left"].numpy().copy()
         recent = deque([tuple(r) for r in ck["recent"]], maxlen=100)
-        _set_env_state(env, ck["env"])
+        env.set_state(checkpoint.arrays(ck["env"]))
         obs = ck["obs"].numpy().copy()
         nstep.load(ck["nstep"])
-        buffer.load(buf_path)
-        _trim_csv(log_path, "env_steps", st["step"] * n)
-        _trim_csv(ep_path, "env_steps", st["step"] * n)
+        buffer.load(out_dir / checkpoint.BUFFER)
+        checkpoint.trim_csv(log_path, "env_steps", st["step"] * n)
+        checkpoint.trim_csv(ep_path, "env_steps", st["step"] * n)
         echo(f"resumed {out_dir} at {st['step'] * n} env steps, {st['updates']} updates")
     else:
         for path, fields in ((log_path, LOG_FIELDS), (ep_path, EPISODE_FIELDS)):
@@ -676,8 +596,8 @@ def train(cfg: Config, out_dir: Path | str, resume: bool = False, progress: bool
                  f"return {st['initial_eval']['mean_return']:.1f}")
 
     feats = canonical_features(obs, alt).astype(np.float32)
-    log_f = open(log_path, "a", newline="")
-    ep_f = open(ep_path, "a", newline="")
+    log_f = open(log_path, "a", newline="")  # noqa: SIM115  (closed in the finally below, after the last checkpoint)
+    ep_f = open(ep_path, "a", newline="")  # noqa: SIM115
     log_w, ep_w = csv.writer(log_f), csv.writer(ep_f)
     t0 = t_start - st["wall_s"]  # wall time counts the initial evaluation, and a resumed run's earlier part
     last_ckpt = time.perf_counter()
@@ -698,7 +618,8 @@ def train(cfg: Config, out_dir: Path | str, resume: bool = False, progress: bool
             row += [""] * 5
         log_w.writerow(row)
         bar.set_postfix_str(
-            f"ret {np.mean(rets) if rets else float('nan'):.1f} succ {np.mean([s for _, s in recent]) if recent else 0:.2f}"
+            f"ret {np.mean(rets) if rets else float('nan'):.1f} "
+            f"succ {np.mean([s for _, s in recent]) if recent else 0:.2f}"
             + (f" | eval succ {last_eval.success_rate:.2f} ({last_eval.loose_success_rate:.2f} in band)"
                if last_eval else ""), refresh=False)
 
@@ -707,17 +628,15 @@ def train(cfg: Config, out_dir: Path | str, resume: bool = False, progress: bool
         write_row(last_eval, cfg.ou_sigma, 0.0)
 
     def save_checkpoint():
-        torch.save({"actor": actor.state_dict(), "critic": critic.state_dict(), "actor_t": actor_t.state_dict(),
-                    "critic_t": critic_t.state_dict(), "actor_opt": actor_opt.state_dict(),
-                    "critic_opt": critic_opt.state_dict(), "st": st, "rng": rng.bit_generator.state,
-                    "torch_rng": torch.get_rng_state(), "noise": torch.from_numpy(noise.x.copy()),
-                    "ep_ret": torch.from_numpy(ep_ret.copy()), "ep_len": torch.from_numpy(ep_len.copy()),
-                    "ep_left": torch.from_numpy(ep_left.copy()), "recent": [list(r) for r in recent],
-                    "env": _env_state(env), "obs": torch.from_numpy(obs.copy()), "nstep": nstep.state()},
-                   ckpt_path.with_suffix(".tmp"))
-        buffer.save(out_dir / "buffer.tmp.npz")
-        os.replace(out_dir / "buffer.tmp.npz", buf_path)
-        os.replace(ckpt_path.with_suffix(".tmp"), ckpt_path)
+        checkpoint.save(out_dir, {
+            "actor": actor.state_dict(), "critic": critic.state_dict(), "actor_t": actor_t.state_dict(),
+            "critic_t": critic_t.state_dict(), "actor_opt": actor_opt.state_dict(),
+            "critic_opt": critic_opt.state_dict(), "st": st, "rng": rng.bit_generator.state,
+            "torch_rng": torch.get_rng_state(), "noise": torch.from_numpy(noise.x.copy()),
+            "ep_ret": torch.from_numpy(ep_ret.copy()), "ep_len": torch.from_numpy(ep_len.copy()),
+            "ep_left": torch.from_numpy(ep_left.copy()), "recent": [list(r) for r in recent],
+            "env": checkpoint.tensors(env.get_state()), "obs": torch.from_numpy(obs.copy()), "nstep": nstep.state()},
+            buffer)
         log_f.flush()
         ep_f.flush()
 
@@ -728,13 +647,14 @@ def train(cfg: Config, out_dir: Path | str, resume: bool = False, progress: bool
             if env_steps < cfg.learning_starts:
                 sigma = cfg.ou_sigma_warmup
             else:
-                sigma = cfg.ou_sigma + (cfg.ou_sigma_final - cfg.ou_sigma) * min(1.0, env_steps / max(cfg.noise_decay_env_steps, 1))
+                decayed = min(1.0, env_steps / max(cfg.noise_decay_env_steps, 1))
+                sigma = cfg.ou_sigma + (cfg.ou_sigma_final - cfg.ou_sigma) * decayed
             with torch.no_grad():
                 a = actor(torch.from_numpy(feats)).numpy().astype(np.float64)
             a = np.clip(a + noise.sample(rng, sigma), 0.0, 1.0)
             cmd = np.zeros((n, N_ROTORS))
             cmd[:, :N_OUTPUTS] = lo + (hi - lo) * a
-            cmd[:, CANONICAL_FAILED_ROTOR - 1] = lo
+            cmd[:, CANONICAL_ROTOR - 1] = lo
             # 2. step all vehicles; SAME_STEP autoreset hands the true last observation in final_obs
             next_obs, reward, term, trunc, info = env.step(cmd)
             done = term | trunc
@@ -779,10 +699,10 @@ def train(cfg: Config, out_dir: Path | str, resume: bool = False, progress: bool
                             actor_opt.step()
                             losses["actor"] = actor_loss.item()
                             with torch.no_grad():
-                                for p_, tp in zip(actor.parameters(), actor_t.parameters()):
+                                for p_, tp in zip(actor.parameters(), actor_t.parameters(), strict=True):
                                     tp.lerp_(p_, cfg.tau)
                         with torch.no_grad():
-                            for p_, tp in zip(critic.parameters(), critic_t.parameters()):
+                            for p_, tp in zip(critic.parameters(), critic_t.parameters(), strict=True):
                                 tp.lerp_(p_, cfg.tau)
                     losses["critic"], losses["q"] = critic_loss.item(), q.detach().mean().item()
                     if st["updates"] % cfg.eval_every_updates == 0:
@@ -794,9 +714,9 @@ def train(cfg: Config, out_dir: Path | str, resume: bool = False, progress: bool
             if st.pop("eval_due", False):
                 pol, _, _ = make_policy(actor, vehicle, cfg)
                 evaluated = last_eval = evaluate(pol, cfg, vehicle)
-                key = (evaluated.success_rate, evaluated.loose_success_rate, evaluated.mean_return)
-                if st["best_key"] is None or key > tuple(st["best_key"]):
-                    st["best_key"] = list(key)
+                rank = (evaluated.success_rate, evaluated.loose_success_rate, evaluated.mean_return)
+                if st["best_key"] is None or rank > tuple(st["best_key"]):
+                    st["best_key"] = list(rank)
                     st["best"] = {k: v.clone() for k, v in actor_tensors(actor).items()}
                     st["best_at"] = {"env_steps": (st["step"]) * n, "updates": st["updates"],
                                      "eval": dataclasses.asdict(evaluated)}
@@ -808,7 +728,8 @@ def train(cfg: Config, out_dir: Path | str, resume: bool = False, progress: bool
                 save_checkpoint()
                 last_ckpt = time.perf_counter()
             if st["consecutive"] >= cfg.stop_consecutive:
-                stopped = f"target success rate {cfg.target_success_rate:g} met in {cfg.stop_consecutive} evaluations in a row"
+                stopped = (f"target success rate {cfg.target_success_rate:g} met in {cfg.stop_consecutive} "
+                           "evaluations in a row")
                 break
             if wall >= cfg.max_wall_s:
                 stopped = f"max_wall_s {cfg.max_wall_s:g} s"
@@ -853,7 +774,8 @@ def train(cfg: Config, out_dir: Path | str, resume: bool = False, progress: bool
         echo(f"training plot failed: {exc}")
     st["wall_s"] = time.perf_counter() - t0
     training["wall_time_s"] = round(st["wall_s"], 1)  # everything: evaluations, checkpoints, the plot
-    _, tensors, metadata = make_policy(final_actor, vehicle, cfg, {"training": training, "code_version": code_version()})
+    _, tensors, metadata = make_policy(final_actor, vehicle, cfg,
+                                       {"training": training, "code_version": code_version()})
     policy_path = save_policy(out_dir / "policy.pt", tensors, metadata)
     init = st.get("initial_eval")
     return TrainResult(out_dir, policy_path, env_steps, st["updates"], st["episodes"], st["wall_s"], stopped,

@@ -1,7 +1,7 @@
 """The offline build: transition models from the plant, Bellman backups to convergence, a policy table.
 
 Two dynamic programmes over the post-failure dynamics, both in the table frame (rotor 4 lost; see
-`frame.py`), both with transitions simulated through the plant (`quadfail_sim.BatchSimulator`, the
+`symmetry.py`), both with transitions simulated through the plant (`quadfail_sim.BatchSimulator`, the
 same RK4, motor, rotor and drag models that the evaluation flies), one control period per DP step:
 
 attitude   state (n_x, n_y, w_x, w_y, s): where 'up' is in the body, the tilting rate, the spin about
@@ -30,15 +30,13 @@ import numpy as np
 from tqdm import tqdm
 
 from quadfail_controller.dp import kernels
+from quadfail_controller.dp.frame import climb_rate, reduced_attitude, state_from_reduced
 from quadfail_controller.dp.law import law_params
-from quadfail_controller.dp.frame import (
-    CANONICAL_ROTOR, RotorFrame, climb_rate, own_frame, reduced_attitude, state_from_reduced, symmetry_transform,
-)
-from quadfail_controller.position_hold import NO_HOLD, PositionHold
 from quadfail_controller.reward import AltitudeRateReward, SwitchedReward
+from quadfail_controller.symmetry import CANONICAL_ROTOR, RotorFrame, own_frame, symmetry_transform
+from quadfail_core.state import N_STATES, ZN, P, Q, R
 from quadfail_core.vehicle import Vehicle
 from quadfail_sim.simulator import BatchSimulator
-from quadfail_core.state import N_STATES, P, Q, R, ZN
 
 CHUNK = 100_000  # plant runs per BatchSimulator call (memory, progress)
 REWARDS = ("ours", "altitude_rate", "switched")
@@ -101,7 +99,7 @@ class BuildConfig:
         return asdict(self)
 
     @classmethod
-    def small(cls, reward: str = "ours") -> "BuildConfig":
+    def small(cls, reward: str = "ours") -> BuildConfig:
         """A coarse grid that builds in seconds (tests)."""
         return cls(reward=reward, attitude=AttitudeSpec(
             tilt_nodes=tuple(symmetric_nodes(0.6, 7, 1.5)), rate_nodes=tuple(symmetric_nodes(8.0, 7, 1.5)),
@@ -190,7 +188,7 @@ def equilibrium_spin(vehicle: Vehicle, frame: RotorFrame, config: BuildConfig, s
     kernels.allocate_many(np.ones(1), np.zeros(1), np.zeros(1), np.zeros(1), p, speeds)
     state = np.zeros((1, N_STATES))
     state[0, ZN] = -1000.0
-    after = _fly_one_period(vehicle, frame, state, speeds, config, int(round(seconds / config.control_period_s)))
+    after = _fly_one_period(vehicle, frame, state, speeds, config, round(seconds / config.control_period_s))
     return float(reduced_attitude(after, frame.matrix)[0, 4])
 
 
@@ -204,13 +202,13 @@ def attitude_reward(config: BuildConfig, after: np.ndarray, att_next: np.ndarray
                  + w.rate_weight * (att_next[:, 2] ** 2 + att_next[:, 3] ** 2)
                  + w.differential_weight * actions[:, 0] ** 2 + w.opposite_weight * actions[:, 1])
     if config.reward == "altitude_rate":  # eq. 12 with the altitude at its target: its rate terms
-        w = AltitudeRateReward()
-        return -(w.roll_rate_weight * np.abs(omega[:, 0]) + w.pitch_rate_weight * np.abs(omega[:, 1])
-                 + w.yaw_rate_weight * np.abs(omega[:, 2]))
+        rate = AltitudeRateReward()
+        return -(rate.roll_rate_weight * np.abs(omega[:, 0]) + rate.pitch_rate_weight * np.abs(omega[:, 1])
+                 + rate.yaw_rate_weight * np.abs(omega[:, 2]))
     if config.reward == "switched":  # eq. 13-14 with the altitude at its target
-        w = SwitchedReward()
+        switched = SwitchedReward()
         yaw = np.abs(omega[:, 2])
-        return np.where(yaw < w.yaw_rate_threshold_radps, 0.0, -w.yaw_rate_weight * yaw)
+        return np.where(yaw < switched.yaw_rate_threshold_radps, 0.0, -switched.yaw_rate_weight * yaw)
     raise ValueError(f"unknown reward {config.reward!r}; choose one of {', '.join(REWARDS)}")
 
 
@@ -246,7 +244,7 @@ def value_iteration(grid: Grid, base, frac, reward, n_actions, gamma, config: Bu
     residuals: list[float] = []
     bar = tqdm(total=config.max_backups, desc=f"{label} backups", unit="backup", disable=not progress, leave=True)
     converged = False
-    for sweep in range(config.max_backups):
+    for _ in range(config.max_backups):
         residual = kernels.bellman_sweep(value, reward, base, frac, grid.offsets, gamma, n_actions, new, best)
         value, new = new, value
         residuals.append(float(residual))

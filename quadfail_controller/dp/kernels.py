@@ -1,7 +1,7 @@
 """Compiled kernels of the DP controller: grid interpolation, Bellman sweeps and the in-flight law.
 
-They share one file on purpose (numba's on-disk cache checks only the file a function lives in, so
-compiled functions that call each other must change together, as in `quadfail_sim/dynamics.py`).
+The in-flight law calls the shared kinematics (`quadfail_core/kinematics.py`); `quadfail_core.compiled`
+keeps its cache in step with them.
 
 A grid is D axes of strictly increasing nodes, stored flat: `nodes[starts[d]:starts[d] + counts[d]]`
 is axis d; a point's flat index is sum_d i_d * strides[d] (C order). Values outside an axis are
@@ -13,7 +13,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
+
+from quadfail_core.compiled import njit
+from quadfail_core.kinematics import thrust_direction_in_body, up_in_body
 
 
 @njit(cache=True, error_model="numpy")
@@ -182,46 +185,18 @@ def lookup(floats, ints, x, out, work):
 
 
 @njit(cache=True, error_model="numpy")
-def thrust_direction_in_body(s, p):
-    """C^T d: the position loop's desired thrust direction d (`quadfail_controller/position_hold.py`) seen
-    in the body. a = Kp (target - position) - Kd v (world, horizontal), |a| <= HOLD_MAX_ACCEL,
-    d = (a_x, a_y, -g) / |.| in NED; d = up (0, 0, -1) at rest over the target, and where position or
-    velocity are not finite. The same lines as `ddpg_policy._thrust_direction_in_body`."""
-    phi, theta, psi = s[6], s[7], s[8]
-    cph, sph, cth, sth = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
-    cps, sps = math.cos(psi), math.sin(psi)
-    c00, c01, c02 = cth * cps, sph * sth * cps - cph * sps, cph * sth * cps + sph * sps  # C_body->NED, ZYX
-    c10, c11, c12 = cth * sps, sph * sth * sps + cph * cps, cph * sth * sps - sph * cps
-    c20, c21, c22 = -sth, sph * cth, cph * cth
-    vx = c00 * s[0] + c01 * s[1] + c02 * s[2]  # world (NED) velocity
-    vy = c10 * s[0] + c11 * s[1] + c12 * s[2]
-    ax = p[HOLD_KP] * (p[TARGET_X] - s[9]) - p[HOLD_KD] * vx
-    ay = p[HOLD_KP] * (p[TARGET_Y] - s[10]) - p[HOLD_KD] * vy
-    size = math.sqrt(ax * ax + ay * ay)
-    if not math.isfinite(size):
-        ax, ay, size = 0.0, 0.0, 0.0
-    if size > p[HOLD_MAX_ACCEL]:  # limit the tilt, keeping the direction
-        ax, ay = ax * p[HOLD_MAX_ACCEL] / size, ay * p[HOLD_MAX_ACCEL] / size
-    g = p[GRAVITY]
-    norm = math.sqrt(ax * ax + ay * ay + g * g)
-    d0, d1, d2 = ax / norm, ay / norm, -g / norm
-    return (c00 * d0 + c10 * d1 + c20 * d2, c01 * d0 + c11 * d1 + c21 * d2, c02 * d0 + c12 * d1 + c22 * d2)
-
-
-@njit(cache=True, error_model="numpy")
 def dp_law(s, failed, p, att_f, att_i, alt_f, alt_i, out, work):
     """One vehicle, rotor `failed` (0-based) lost: state s (12,) -> rotor speed commands out (4,).
     Two table look-ups (attitude: differential and opposite thrust; altitude: vertical acceleration),
     then the allocation; nothing is searched or simulated. The attitude table's 'up' is the position
-    loop's desired thrust direction d seen in the body, n = C^T d (`thrust_direction_in_body`); with
-    d = up this is the table's own state. work: scratch of 24 numbers."""
+    loop's desired thrust direction d seen in the body, n = C^T d (`kinematics.thrust_direction_in_body`);
+    with d = up this is the table's own state. work: scratch of 24 numbers."""
     f = FRAMES + failed * FRAME_SIZE
     det = p[f + 1]
-    phi, theta = s[6], s[7]
-    cph, sph, cth, sth = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
-    up0, up1, up2 = sth, -sph * cth, -cph * cth  # the true world up in body axes (not d)
+    up0, up1, up2 = up_in_body(s[6], s[7])  # the true world up in body axes (not d)
     climb = s[0] * up0 + s[1] * up1 + s[2] * up2
-    nb0, nb1, nb2 = thrust_direction_in_body(s, p)
+    nb0, nb1, nb2 = thrust_direction_in_body(s, p[TARGET_X], p[TARGET_Y], p[HOLD_KP], p[HOLD_KD], p[HOLD_MAX_ACCEL],
+                                             p[GRAVITY])
     m = f + 2
     n0 = p[m] * nb0 + p[m + 1] * nb1 + p[m + 2] * nb2  # table frame: n = S n_body, omega = det S omega_body
     n1 = p[m + 3] * nb0 + p[m + 4] * nb1 + p[m + 5] * nb2
@@ -250,32 +225,12 @@ def dp_law(s, failed, p, att_f, att_i, alt_f, alt_i, out, work):
 
 
 @njit(cache=True, error_model="numpy")
-def dp_act(states, health, use_health, default_failed, lost_below, p, att_f, att_i, alt_f, alt_i, out, failed, work):
-    """The controller's step for N vehicles: each vehicle's lost rotor from its health row (the least
-    effective one, if under lost_below; default_failed without health), then `dp_law` for each vehicle
-    that lost one. failed (N,) gets the 0-based lost rotor or -1. Returns the number of vehicles with
-    four healthy rotors (their rows of out are not written), or -(rotor) for a lost rotor (1-based)
-    that the table does not cover (nothing computed)."""
-    n = states.shape[0]
-    healthy = 0
-    for k in range(n):
-        lost = default_failed
-        if use_health:
-            lost = 0
-            for i in range(1, 4):
-                if health[k, i] < health[k, lost]:
-                    lost = i
-            if not health[k, lost] < lost_below:
-                lost = -1
-        failed[k] = lost
-        if lost < 0:
-            healthy += 1
-        elif p[FRAMES + lost * FRAME_SIZE] == 0.0:
-            return -(lost + 1)
-    for k in range(n):
+def dp_batch(states, failed, p, att_f, att_i, alt_f, alt_i, out, work):
+    """`dp_law` for each vehicle k that lost rotor failed[k] >= 0 (0-based); the other rows of out are
+    not written. Every lost rotor must be one the packed frames cover."""
+    for k in range(states.shape[0]):
         if failed[k] >= 0:
             dp_law(states[k], failed[k], p, att_f, att_i, alt_f, alt_i, out[k], work)
-    return healthy
 
 
 @njit(cache=True, parallel=True, error_model="numpy")

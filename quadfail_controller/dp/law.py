@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from quadfail_controller.dp import kernels
-from quadfail_controller.dp.frame import RotorFrame
 from quadfail_controller.position_hold import NO_HOLD, PositionHold
+from quadfail_controller.symmetry import RotorFrame
 from quadfail_core.vehicle import Vehicle
 
 

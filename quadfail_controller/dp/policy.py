@@ -1,15 +1,15 @@
 """The `dp` controller: two table look-ups and an allocation per vehicle and control period.
 
 Per vehicle: the failed rotor is read from the rotor health (a rotor under half effectiveness is
-lost); its frame maps the measured state into the table's (symmetry, `frame.py`); the attitude table
+lost, `fault_tolerant.py`); its frame maps the measured state into the table's (`symmetry.py`); the attitude table
 gives the differential thrust of the two rotors beside the lost one and the opposite rotor's thrust,
 the altitude table a vertical acceleration, both by multilinear interpolation; the allocation turns
 them into three rotor speeds. No search, no simulation. Position hold (`position_hold.py`): the
 attitude table is handed the direction the position loop wants the thrust along instead of the world
 up, so the vehicle stays over the target's x, y. A vehicle whose four rotors are healthy is flown by
-the nominal `baseline`. Where the scenario does not tell the controller about faults, it assumes the
-table's rotor is lost from the start (commanding that rotor to stop, which is the same flight on a
-healthy vehicle).
+the nominal `baseline` (`FaultTolerantController`). Where the scenario does not tell the controller
+about faults, it assumes the table's rotor is lost from the start (commanding that rotor to stop,
+which is the same flight on a healthy vehicle).
 
 The compiled law (`kernels.dp_law`) runs vehicle by vehicle: a batch equals single runs to the bit.
 """
@@ -21,18 +21,16 @@ from pathlib import Path
 
 import numpy as np
 
-from quadfail_controller.base import Controller, Observation
-from quadfail_core.target import Target
-from quadfail_controller.baseline import BaselineController, spin_up_weak_rotors
 from quadfail_controller.dp import kernels
 from quadfail_controller.dp.law import law_params
-from quadfail_controller.dp.frame import own_frame, symmetry_transform
 from quadfail_controller.dp.table import Table, TableError, load_table
-from quadfail_controller.position_hold import PositionHold
+from quadfail_controller.fault_tolerant import FaultTolerantController
+from quadfail_controller.position_hold import DEFAULT_HOLD, PositionHold
+from quadfail_controller.symmetry import RotorFrame, own_frame, symmetry_frames
+from quadfail_core.target import Target
 from quadfail_core.vehicle import Vehicle
 
 TABLE_ENV = "QUADFAIL_DP_TABLE"  # a table path that overrides the shipped one
-LOST_BELOW = 0.5  # effectiveness under which a rotor counts as lost
 
 
 def tables_dir() -> Path:
@@ -52,30 +50,25 @@ def default_table_path(vehicle: Vehicle) -> Path:
     return preferred if preferred in found else found[0]
 
 
-def rotor_frames(table: Table, vehicle: Vehicle) -> dict:
+def rotor_frames(table: Table, vehicle: Vehicle) -> dict[int, RotorFrame]:
     """Physical failed rotor -> frame, for every rotor the table covers on this vehicle."""
-    frames = {}
-    for rotor in (1, 2, 3, 4):
-        sym = symmetry_transform(vehicle, rotor)
-        if table.symmetric_frame and sym is not None:
-            frames[rotor] = sym
-        elif rotor == table.failed_rotor and not table.symmetric_frame:
-            frames[rotor] = own_frame(vehicle, rotor)
-    return frames
+    if table.symmetric_frame:
+        return symmetry_frames(vehicle)
+    return {table.failed_rotor: own_frame(vehicle, table.failed_rotor)}
 
 
-class DPController(Controller):
+class DPController(FaultTolerantController):
     name = "dp"
 
     def __init__(self, vehicle: Vehicle, target: Target, table: str | Path | Table | None = None,
-                 hold: PositionHold = PositionHold()):
-        super().__init__(vehicle, target)
+                 hold: PositionHold = DEFAULT_HOLD):
         if isinstance(table, Table):
             table.check_vehicle(vehicle)
             self.table = table
         else:
             path = table or os.environ.get(TABLE_ENV) or default_table_path(vehicle)
             self.table = load_table(path, vehicle=vehicle)
+        super().__init__(vehicle, target, assumed_failed_rotor=self.table.failed_rotor)
         self.frames = rotor_frames(self.table, vehicle)
         self.hold = hold
         self.params = law_params(vehicle, target.altitude_m, self.frames, float(self.table.meta["min_vertical"]),
@@ -85,38 +78,21 @@ class DPController(Controller):
         self.alt = kernels.pack_table(self.table.arrays["altitude_policy"], self.table.arrays["altitude_nodes"],
                                       self.table.arrays["altitude_counts"])
         self._work = np.empty(24)
-        self._no_health = np.ones((1, 4))
-        self.baseline = BaselineController(vehicle, target)
-        self.baseline.reset(0)
-
-    def reset(self, n: int) -> None:
-        self.baseline.reset(n)
 
     def set_target(self, target: Target) -> None:
         super().set_target(target)
         # the target entries of law_params (no yaw: the body spins)
         self.params[kernels.TARGET_ALTITUDE] = target.altitude_m
         self.params[kernels.TARGET_X], self.params[kernels.TARGET_Y] = target.x_m, target.y_m
-        self.baseline.set_target(target)
 
-    def act(self, obs: Observation, period_s: float) -> np.ndarray:
-        states = np.ascontiguousarray(obs.state, dtype=np.float64)
-        n = len(states)
-        health = self._no_health if obs.rotor_health is None else np.ascontiguousarray(obs.rotor_health, dtype=np.float64)
-        if health.shape != (n, 4) and obs.rotor_health is not None:
-            raise ValueError(f"rotor_health must be ({n}, 4), got {health.shape}")
-        out = np.empty((n, 4))
-        failed = np.empty(n, dtype=np.int64)
-        code = kernels.dp_act(states, health, obs.rotor_health is not None, self.table.failed_rotor - 1, LOST_BELOW,
-                              self.params, *self.att, *self.alt, out, failed, self._work)
-        if code < 0:
-            rotor = -code
-            raise TableError(f"DP table {self.table.path} covers rotors {sorted(self.frames)} of this "
-                             f"{self.vehicle.name}, not rotor {rotor}: "
-                             f"{'the vehicle is not symmetric; ' if not self.table.symmetric_frame else ''}"
-                             f"build one with `quadfail dp build --rotor {rotor}`")
-        if code > 0:  # no rotor lost: the nominal controller (weakened rotors spun up where told)
-            nominal = spin_up_weak_rotors(self.baseline.act(obs, period_s), obs.rotor_health,
-                                          self.vehicle.rotor_speed_max_radps, LOST_BELOW)
-            out[failed < 0] = nominal[failed < 0]
-        return out
+    def check_lost(self, lost: np.ndarray) -> None:
+        for rotor in lost.tolist():  # in vehicle order: the first lost rotor the table does not cover
+            if rotor >= 0 and rotor + 1 not in self.frames:
+                raise TableError(f"DP table {self.table.path} covers rotors {sorted(self.frames)} of this "
+                                 f"{self.vehicle.name}, not rotor {rotor + 1}: "
+                                 f"{'the vehicle is not symmetric; ' if not self.table.symmetric_frame else ''}"
+                                 f"build one with `quadfail dp build --rotor {rotor + 1}`")
+
+    def fly_lost_rotor(self, states: np.ndarray, lost: np.ndarray, health: np.ndarray | None, period_s: float,
+                       out: np.ndarray) -> None:
+        kernels.dp_batch(states, lost, self.params, *self.att, *self.alt, out, self._work)

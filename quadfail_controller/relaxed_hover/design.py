@@ -68,6 +68,9 @@ class RelaxedHoverDesign:
     integral_limit_mps2: float = 3.0  # anti-windup: |Ki * integral| <= this
 
 
+DEFAULT_DESIGN = RelaxedHoverDesign()
+
+
 @dataclass(frozen=True)
 class AttitudeDesign:
     """Everything the in-flight law needs for one lost rotor."""

@@ -2,10 +2,10 @@
 
 Per vehicle and control period:
   1. Which rotor is lost: the one whose health (obs.rotor_health, told by the scenario or estimated by
-     a detector) is below LOST_BELOW = 0.5, as `dp` reads it. Four healthy rotors: the nominal
-     `BaselineController` flies. Where the controller is not told (rotor_health None) it assumes
-     `assumed_failed_rotor` (rotor 4, the scenario's usual case) is lost from the start, as `dp` and
-     `ddpg` do: commanding a healthy rotor to stop is the same flight.
+     a detector) is below LOST_BELOW = 0.5, as every fault-tolerant controller reads it
+     (`fault_tolerant.py`). Four healthy rotors: the nominal `BaselineController` flies. Where the
+     controller is not told (rotor_health None) it assumes `assumed_failed_rotor` (rotor 4, the
+     scenario's usual case) is lost from the start: commanding a healthy rotor to stop is the same flight.
   2. Outer loop [MD14, control: translational]: PD on horizontal position, PID on altitude give a
      desired acceleration a_des (NED); the force that produces it, f = m (a_des - g e3), sets the
      desired primary-axis direction n_w = f / |f| in the world and the collective |f| / (m g): every
@@ -51,17 +51,16 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
-from quadfail_controller.base import Controller, Observation
-from quadfail_core.target import Target
-from quadfail_controller.baseline import BaselineController, spin_up_weak_rotors
-from quadfail_controller.relaxed_hover.design import AttitudeDesign, RelaxedHoverDesign, design_attitude
+from quadfail_controller.fault_tolerant import ASSUMED_FAILED_ROTOR, FaultTolerantController
+from quadfail_controller.relaxed_hover.design import DEFAULT_DESIGN, AttitudeDesign, RelaxedHoverDesign, design_attitude
 from quadfail_controller.relaxed_hover.equilibrium import EquilibriumError
 from quadfail_controller.relaxed_hover.model import RotationalModel
+from quadfail_core.compiled import njit
+from quadfail_core.kinematics import body_to_ned
+from quadfail_core.target import Target
 from quadfail_core.vehicle import Vehicle
 
-LOST_BELOW = 0.5  # effectiveness under which a rotor counts as lost (as dp)
 COLLECTIVE_MIN = 0.3  # never ask for less than 30 % of the hover thrust: the rotors cannot pull down
 ATTITUDE_HEADROOM = 0.9  # the collective may take the busiest rotor to 90 % of its thrust, not more
 
@@ -111,12 +110,8 @@ def pack_rotor(att: AttitudeDesign, vehicle: Vehicle) -> np.ndarray:
 @njit(cache=True, error_model="numpy")
 def _relaxed_hover_law(s, integral, period, failed, eff, p, rp, out):
     """One vehicle with rotor `failed` (0-based) lost: state s (12,), integral (1,), command out (4,)."""
-    u, v, w, rate_p, rate_q, rate_r, phi, theta, psi = s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8]
-    cph, sph, cth, sth = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
-    cps, sps = math.cos(psi), math.sin(psi)
-    r00, r01, r02 = cth * cps, sph * sth * cps - cph * sps, cph * sth * cps + sph * sps  # C_body->NED, ZYX
-    r10, r11, r12 = cth * sps, sph * sth * sps + cph * cps, cph * sth * sps - sph * cps
-    r20, r21, r22 = -sth, sph * cth, cph * cth
+    u, v, w, rate_p, rate_q, rate_r = s[0], s[1], s[2], s[3], s[4], s[5]
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = body_to_ned(s[6], s[7], s[8])  # C_body->NED, ZYX
 
     # Spin-up: the set point follows the spin reached, f in [0, 1] (module docstring).
     nbx, nby, nbz = rp[AXIS], rp[AXIS + 1], rp[AXIS + 2]
@@ -184,43 +179,20 @@ def _relaxed_hover_law(s, integral, period, failed, eff, p, rp, out):
 
 
 @njit(cache=True)
-def _lost_rotors(health, lost_below, assumed, told, failed):
-    """failed[k] = the lost rotor of vehicle k (0-based; the weakest if several), -1 if none is lost.
-    Returns whether any vehicle has four usable rotors but some below full effectiveness."""
-    partial = False
-    for k in range(failed.shape[0]):
-        if not told:
-            failed[k] = assumed
-            continue
-        weakest, lowest = -1, lost_below
-        for i in range(4):
-            if health[k, i] < lowest:
-                weakest, lowest = i, health[k, i]
-            elif health[k, i] < 1.0:
-                partial = True
-        failed[k] = weakest
-    return partial
-
-
-@njit(cache=True)
 def _relaxed_hover_batch(states, integrals, period, failed, eff, p, rotor_params, out):
     for k in range(states.shape[0]):
         if failed[k] >= 0:
             _relaxed_hover_law(states[k], integrals[k], period, failed[k], eff[k], p, rotor_params[failed[k]], out[k])
 
 
-class RelaxedHoverController(Controller):
+class RelaxedHoverController(FaultTolerantController):
     """Relaxed hover after the loss of any one rotor; the nominal baseline while all four are healthy."""
     name = "relaxed-hover"
 
-
-    def __init__(self, vehicle: Vehicle, target: Target, design: RelaxedHoverDesign = RelaxedHoverDesign(),
-                 assumed_failed_rotor: int = 4):
-        super().__init__(vehicle, target)
-        if assumed_failed_rotor not in (1, 2, 3, 4):
-            raise ValueError(f"assumed_failed_rotor must be 1..4, got {assumed_failed_rotor}")
+    def __init__(self, vehicle: Vehicle, target: Target, design: RelaxedHoverDesign = DEFAULT_DESIGN,
+                 assumed_failed_rotor: int = ASSUMED_FAILED_ROTOR):
+        super().__init__(vehicle, target, assumed_failed_rotor=assumed_failed_rotor)
         self.design = design
-        self.assumed_failed_rotor = assumed_failed_rotor
         model = RotationalModel.from_vehicle(vehicle)
         try:
             self.attitude = tuple(design_attitude(vehicle, rotor, design, model) for rotor in (1, 2, 3, 4))
@@ -228,38 +200,20 @@ class RelaxedHoverController(Controller):
             raise EquilibriumError(f"{vehicle.name}: {exc}; relaxed-hover cannot fly it on three rotors") from exc
         self.shared = pack_shared(vehicle, target, design)
         self.rotor_params = np.stack([pack_rotor(att, vehicle) for att in self.attitude])
-        self.baseline = BaselineController(vehicle, target)
         self.reset(0)
 
     def reset(self, n: int) -> None:
-        self.baseline.reset(n)
+        super().reset(n)
         self.altitude_error_integral = np.zeros((n, 1))
-        self._failed = np.full(n, -1, dtype=np.int64)
         self._full_health = np.ones((n, 4))
 
     def set_target(self, target: Target) -> None:
         """Fly to `target` from the next `act` on (the emergency landing moves it down)."""
         super().set_target(target)
         pack_target(self.shared, target)  # the altitude integral is kept
-        self.baseline.set_target(target)
 
-    def act(self, obs: Observation, period_s: float) -> np.ndarray:
-        states = np.ascontiguousarray(obs.state, dtype=np.float64)
-        n = len(states)
-        if self._failed.shape[0] != n:
-            self.reset(n)
-        told = obs.rotor_health is not None
-        health = np.ascontiguousarray(obs.rotor_health, dtype=np.float64) if told else self._full_health
-        if health.shape != (n, 4):
-            raise ValueError(f"rotor_health must be ({n}, 4), got {health.shape}")
-        partial = _lost_rotors(health, LOST_BELOW, self.assumed_failed_rotor - 1, told, self._failed)
-        out = np.empty((n, 4))
-        healthy = self._failed < 0
-        if healthy.any():
-            nominal = self.baseline.act(obs, period_s)
-            if partial:  # a weakened rotor is spun faster to give the thrust the baseline asked of it
-                nominal = spin_up_weak_rotors(nominal, health, self.vehicle.rotor_speed_max_radps, LOST_BELOW)
-            out[healthy] = nominal[healthy]
-        _relaxed_hover_batch(states, self.altitude_error_integral, period_s, self._failed, health, self.shared,
+    def fly_lost_rotor(self, states: np.ndarray, lost: np.ndarray, health: np.ndarray | None, period_s: float,
+                       out: np.ndarray) -> None:
+        eff = self._full_health if health is None else health  # partial effectiveness of the live rotors
+        _relaxed_hover_batch(states, self.altitude_error_integral, period_s, lost, eff, self.shared,
                              self.rotor_params, out)
-        return out
