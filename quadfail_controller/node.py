@@ -29,11 +29,10 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from quadfail_controller.base import Observation
-from quadfail_controller.registry import available_controllers, make_controller
 from quadfail_controller.landing import Landing
-from quadfail_core.scenario import controller_vehicle
+from quadfail_controller.registry import available_controllers, make_controller
+from quadfail_core.scenario import controller_vehicle, load_scenario
 from quadfail_fault.detector import FaultDetector
-from quadfail_core.scenario import load_scenario
 from quadfail_ros import convert, topics
 from quadfail_ros.params import Param, declare, value
 from quadfail_ros.process import run_node

@@ -14,6 +14,7 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -66,7 +67,7 @@ def _differences(a, b, path="") -> list[str]:
     if isinstance(a, list) and isinstance(b, list):
         if len(a) != len(b):
             return [path.rstrip(".")]
-        return [d for x, y in zip(a, b) for d in _differences(x, y, path)][:1]
+        return [d for x, y in zip(a, b, strict=True) for d in _differences(x, y, path)][:1]
     if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
         return [] if math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12) else [f"{path.rstrip('.')} ({a!r} vs {b!r})"]
     return [] if a == b else [f"{path.rstrip('.')} ({a!r} vs {b!r})"]
@@ -120,8 +121,9 @@ class Table:
         meta = dict(self.meta)
         meta["arrays"] = {name: {"dtype": str(a.dtype), "shape": list(a.shape), "sha256": _sha256(a)}
                           for name, a in sorted(self.arrays.items())}
+        arrays: dict[str, Any] = self.arrays  # (numpy's stub would take a key for its allow_pickle)
         with open(npz, "wb") as f:
-            np.savez_compressed(f, **self.arrays)
+            np.savez_compressed(f, **arrays)
         meta_path.write_text(json.dumps(meta, indent=1, sort_keys=True) + "\n")
         self.meta, self.path = meta, npz
         return npz, meta_path
@@ -140,7 +142,8 @@ def load_table(path: str | Path, vehicle: Vehicle | None = None) -> Table:
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise TableError(f"DP table metadata {meta_path} is not readable JSON: {exc}") from exc
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise TableError(f"{meta_path} is not a quadfail DP table (format is {meta.get('format') if isinstance(meta, dict) else None!r})")
+        found = meta.get("format") if isinstance(meta, dict) else None
+        raise TableError(f"{meta_path} is not a quadfail DP table (format is {found!r})")
     if meta.get("format_version") != FORMAT_VERSION:
         raise TableError(f"DP table {meta_path} has format version {meta.get('format_version')!r}; this quadfail "
                          f"reads version {FORMAT_VERSION}: rebuild it with `quadfail dp build`")

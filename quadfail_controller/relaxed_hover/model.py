@@ -56,7 +56,7 @@ class RotationalModel:
     body_drag: np.ndarray  # (3,) D_j
 
     @classmethod
-    def from_vehicle(cls, vehicle: Vehicle) -> "RotationalModel":
+    def from_vehicle(cls, vehicle: Vehicle) -> RotationalModel:
         k_inflow, _, k_inplane, _ = thrust_coefficients(vehicle)
         jx, jy, jz, jxz = vehicle.inertia_xx, vehicle.inertia_yy, vehicle.inertia_zz, vehicle.inertia_xz
         return cls(
