@@ -11,10 +11,11 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from rclpy.serialization import deserialize_message
 
-from quadfail_bag.reader import NotABagError
+from quadfail_bag.reader import NotABagError, torn_bag_error
 from quadfail_ros import convert, topics
 
 
@@ -68,33 +69,36 @@ def load_flight_record(bag: Path) -> FlightRecord:
             raise NotABagError(f"{path} is not an MCAP file: {exc}") from exc
         if header.profile != "ros2":
             raise NotABagError(f"{path} is MCAP with profile {header.profile!r}, not a ROS 2 bag")
-        for record in reader.iter_metadata():
-            meta[record.name] = dict(record.metadata)
-        for schema, channel, message in reader.iter_messages():
-            if channel.topic not in classes:
-                assert schema is not None, f"{path}: channel {channel.topic} has no schema"  # rosbag2 writes one
-                classes[channel.topic] = _message_class(schema.name)
-            msg = deserialize_message(message.data, classes[channel.topic])
-            if channel.topic == topics.STATE:
-                states.append(convert.state_from_odometry(msg))
-                state_times.append(convert.msg_time(msg.header.stamp))
-            elif channel.topic == topics.ROTOR_CMD:
-                commands.append(np.asarray(msg.data, dtype=float))
-            elif channel.topic == topics.ROTOR_HEALTH:
-                healths.append(np.asarray(msg.data, dtype=float))
-            elif channel.topic == topics.ROTOR_STATE:
-                rotor_times.append(convert.msg_time(msg.header.stamp))
-                rotor_speeds.append(np.asarray(msg.velocity, dtype=float))
-            elif channel.topic == topics.DIAGNOSTICS:
-                t = convert.msg_time(msg.header.stamp)
-                for status in msg.status:
-                    values = {kv.key: kv.value for kv in status.values}
-                    if status.message.startswith("switched controller"):
-                        switches.append((t, values.get("from", ""), values.get("to", "")))
-                    elif status.name.startswith("fault_injector"):
-                        fault_events.append((t, status.message))
-                    elif status.name == "sim: plant":
-                        sim_final = values
+        try:
+            for record in reader.iter_metadata():
+                meta[record.name] = dict(record.metadata)
+            for schema, channel, message in reader.iter_messages():
+                if channel.topic not in classes:
+                    assert schema is not None, f"{path}: channel {channel.topic} has no schema"  # rosbag2 writes one
+                    classes[channel.topic] = _message_class(schema.name)
+                msg = deserialize_message(message.data, classes[channel.topic])
+                if channel.topic == topics.STATE:
+                    states.append(convert.state_from_odometry(msg))
+                    state_times.append(convert.msg_time(msg.header.stamp))
+                elif channel.topic == topics.ROTOR_CMD:
+                    commands.append(np.asarray(msg.data, dtype=float))
+                elif channel.topic == topics.ROTOR_HEALTH:
+                    healths.append(np.asarray(msg.data, dtype=float))
+                elif channel.topic == topics.ROTOR_STATE:
+                    rotor_times.append(convert.msg_time(msg.header.stamp))
+                    rotor_speeds.append(np.asarray(msg.velocity, dtype=float))
+                elif channel.topic == topics.DIAGNOSTICS:
+                    t = convert.msg_time(msg.header.stamp)
+                    for status in msg.status:
+                        values = {kv.key: kv.value for kv in status.values}
+                        if status.message.startswith("switched controller"):
+                            switches.append((t, values.get("from", ""), values.get("to", "")))
+                        elif status.name.startswith("fault_injector"):
+                            fault_events.append((t, status.message))
+                        elif status.name == "sim: plant":
+                            sim_final = values
+        except McapError as exc:  # a torn tail: no summary, a record cut short
+            raise torn_bag_error(path, f"{type(exc).__name__}: {exc}".rstrip(": ")) from exc
     scenario = meta.get("quadfail_scenario", {})
     if not scenario.get("yaml"):
         raise NotABagError(f"{path} holds no quadfail_scenario metadata: not a quadfail flight")

@@ -37,6 +37,12 @@ def _file_index(path: Path) -> tuple[int, str]:
     return (int(m.group(1)) if m else 0, path.name)
 
 
+def torn_bag_error(path: Path, why: str) -> NotABagError:
+    """The refusal every bag command gives a bag whose recorder did not close it."""
+    return NotABagError(f"{path} is incomplete ({why}; the recorder did not close it): "
+                        f"run `quadfail bag recover {bag_directory(path)}` first")
+
+
 def bag_directory(bag: Path | str) -> Path:
     """The bag's directory; a path to one of its .mcap files names the directory it lies in."""
     bag = Path(bag)
@@ -277,7 +283,6 @@ def load_bag(bag: Path | str, topics: set[str] | None = None, require_complete: 
                 topic_info[channel.topic] = TopicInfo(channel.topic, schema.name if schema else "",
                                                       channel_qos(channel), channel.metadata.get("topic_type_hash", ""))
         if require_complete and not scan.complete:
-            raise NotABagError(f"{path} is incomplete ({scan.torn or 'no footer'}; the recorder did not close it): "
-                               f"run `quadfail bag recover {directory}` first")
+            raise torn_bag_error(path, scan.torn or "no footer")
     messages.sort(key=lambda m: m.log_time_ns)
     return Bag(directory, topic_info, messages, metadata, start or 0, end or 0)

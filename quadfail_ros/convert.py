@@ -62,12 +62,16 @@ def rotor_array_msg(values, label: str) -> Float64MultiArray:
     return msg
 
 
+STOPPED_RADPS = 1e-9  # the motor lag decays a stopped rotor geometrically, into subnormals: below this it is 0
+
+
 def rotor_state_msg(speed: np.ndarray, effectiveness: np.ndarray, time_s: float) -> JointState:
-    """Actual rotor speeds [rad/s] as joint velocities; effort carries each rotor's effectiveness."""
+    """Actual rotor speeds [rad/s] as joint velocities (a stopped rotor reads 0); effort carries each
+    rotor's effectiveness."""
     msg = JointState()
     msg.header.stamp = time_msg(time_s)
     msg.name = list(ROTOR_JOINTS)
-    msg.velocity = [float(v) for v in speed]
+    msg.velocity = [float(v) if abs(v) >= STOPPED_RADPS else 0.0 for v in speed]
     msg.effort = [float(v) for v in effectiveness]
     return msg
 

@@ -111,7 +111,8 @@ class SimNode(Node):
         self.command_arrived = False
         self.pending_health: deque = deque()
         self.waiting_since = time.monotonic()
-        self.events: list[str] = []
+        self.events: list[str] = []  # what went wrong since the last diagnostic: logged at WARN
+        self.end_message = ""  # the run's end, in the last diagnostic (logged at INFO)
         self.state_sent_at: float | None = None
         self.latencies: list[float] = []
         self.trajectory: dict[str, list] = {"time_s": [], "state": [], "rotor_speed": [], "rotor_speed_cmd": []}
@@ -278,7 +279,7 @@ class SimNode(Node):
         if self.commands.in_failsafe or not self.sim.active[0]:
             level = convert.ERROR
         altitude = -self.sim.state[0, 11]
-        message = self.events[-1] if self.events else (
+        message = self.events[-1] if self.events else self.end_message or (
             f"{TERMINATION_NAMES[int(self.sim.termination[0])] if not self.sim.active[0] else 'flying'}, "
             f"t {self._time():.2f} s, altitude {altitude:.2f} m")
         values = {"time_s": f"{self._time():.3f}", "altitude_m": f"{altitude:.3f}",
@@ -300,7 +301,7 @@ class SimNode(Node):
         self.ended = True
         self._sample(self.commands.command)
         runs = self.metrics.finish(self.sim)
-        self.events.append(f"run ended at {self._time():.2f} s: {runs[0].outcome}")
+        self.end_message = f"run ended at {self._time():.2f} s: {runs[0].outcome}"
         # The final state is not published: each published state is answered by one command, so a run of
         # N periods puts exactly N states and N commands on the wire. It is in the trajectory and metrics.
         self.clock_pub.publish(convert.clock_msg(self._time()))

@@ -545,3 +545,14 @@ def test_replay_with_clock_plays_the_recorded_clock(flight, listener):
     assert [d for d, _ in listener.received[CLOCK_TOPIC]] == recorded and len(recorded) > 50
     assert len(listener.received[STATE]) == sum(1 for t, lt, *_ in bag_messages(flight.bag)
                                                 if t == STATE and lt >= 9_000_000_000)
+
+
+def test_every_bag_command_refuses_a_torn_bag_with_the_recover_hint(flight, tmp_path):
+    torn = tmp_path / "torn"
+    torn.mkdir()
+    (torn / "t_0.mcap").write_bytes(next(flight.bag.glob("*.mcap")).read_bytes()[:40_000])
+    for command in (("report",), ("resim",), ("bag", "detect"), ("replay",)):
+        result = quadfail_cli(*command, torn)
+        assert result.returncode == 2, (command, result.stderr)
+        assert "Traceback" not in result.stderr and len(result.stderr.strip().splitlines()) == 1, result.stderr
+        assert f"quadfail bag recover {torn}" in result.stderr, (command, result.stderr)

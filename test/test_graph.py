@@ -529,6 +529,9 @@ def test_quadfail_fly_exits_0_on_a_good_run(tmp_path):
     assert run.returncode == 0, run.stdout + run.stderr
     assert "flight: ok" in run.stdout
     assert (tmp_path / "run" / "trajectory.npz").exists()
+    # a good run's end is news, not a warning
+    ended = [line for line in (tmp_path / "run" / "sim.log").read_text().splitlines() if "run ended" in line]
+    assert ended and all("[INFO]" in line for line in ended), ended
 
 
 def test_quadfail_fly_fails_in_words_on_an_unknown_controller(tmp_path):
