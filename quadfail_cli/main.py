@@ -13,10 +13,10 @@ PATH_ERRORS = (FileNotFoundError, FileExistsError, IsADirectoryError, NotADirect
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
+    from quadfail_core.scenario import load_scenario
     from quadfail_eval.plot import plot_result
     from quadfail_eval.report import format_table, write_json
     from quadfail_eval.runner import run_scenario
-    from quadfail_core.scenario import load_scenario
 
     scenario = load_scenario(args.scenario).with_overrides(runs=args.runs, duration_s=args.duration)
     result = run_scenario(scenario, args.controller, trace_runs=args.trace_runs)
@@ -42,14 +42,15 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_vehicle(args: argparse.Namespace) -> int:
-    from quadfail_sim.feasibility import three_rotor_margins
-    from quadfail_core.vehicle import load_vehicle
     from quadfail_core.paths import vehicles_dir
+    from quadfail_core.vehicle import load_vehicle
+    from quadfail_sim.feasibility import three_rotor_margins
 
     names = args.names or sorted(p.stem for p in vehicles_dir().glob("*.yaml"))
     for name in names:
         v = load_vehicle(name)
-        print(f"{v.name}: {v.mass_kg:g} kg, {v.max_rotor_thrust_n:.2f} N per rotor at {v.rotor_speed_max_radps:g} rad/s, "
+        print(f"{v.name}: {v.mass_kg:g} kg, {v.max_rotor_thrust_n:.2f} N per rotor at "
+              f"{v.rotor_speed_max_radps:g} rad/s, "
               f"four-rotor thrust/weight {4 * v.max_rotor_thrust_n / v.weight_n:.2f}, "
               f"hover at {v.hover_rotor_speed_radps:.1f} rad/s, thrust model {v.thrust_model}")
         for rotor in range(1, 5):
@@ -58,9 +59,9 @@ def cmd_vehicle(args: argparse.Namespace) -> int:
 
 
 def cmd_fly(args: argparse.Namespace) -> int:
+    from quadfail_core.scenario import load_scenario
     from quadfail_eval.plot import plot_result
     from quadfail_eval.report import format_table, write_json
-    from quadfail_core.scenario import load_scenario
     from quadfail_ros.bringup import fly, load_flight
 
     scenario = load_scenario(args.scenario)
@@ -78,7 +79,8 @@ def cmd_fly(args: argparse.Namespace) -> int:
         if scenario.detector:
             from quadfail_bag.detect import detect_recorded
 
-            print(f"fault detection (the controller's detector, from the bag): {detect_recorded(flight.bag).describe()}")
+            print("fault detection (the controller's detector, from the bag): "
+                  f"{detect_recorded(flight.bag).describe()}")
     print("flight: ok" if flight.ok else "flight: FAILED")
     return 0 if flight.ok else 1
 
@@ -86,7 +88,8 @@ def cmd_fly(args: argparse.Namespace) -> int:
 def cmd_resim(args: argparse.Namespace) -> int:
     from quadfail_bag.resim import resim
 
-    out = Path(args.out) if args.out else Path(f"{str(args.bag).rstrip('/')}_resim{'_' + args.controller if args.controller else ''}")
+    suffix = "_resim" + ("_" + args.controller if args.controller else "")
+    out = Path(args.out) if args.out else Path(f"{str(args.bag).rstrip('/')}{suffix}")
     r = resim(Path(args.bag), controller=args.controller, out=out)
     print(f"re-flew {len(r.state)} periods of {args.bag} with {r.result.controller}: {r.result.runs[0].outcome}")
     if r.max_state_difference is not None:
@@ -119,7 +122,8 @@ def cmd_bag_recover(args: argparse.Namespace) -> int:
 
 def cmd_replay(args: argparse.Namespace) -> int:
     from quadfail_bag.reader import load_bag
-    from quadfail_bag.replay import PlayOptions, main as replay_main, make_plan
+    from quadfail_bag.replay import PlayOptions, make_plan
+    from quadfail_bag.replay import main as replay_main
 
     # refuse a bad bag or slice here, before starting ROS
     opts = PlayOptions(rate=1.0 if args.rate is None else args.rate, topics=tuple(args.topics or ()),
@@ -157,7 +161,8 @@ def cmd_dp(args: argparse.Namespace) -> int:
             print(f"{part}: {s['points']} states x {s['action_count']} actions, {s['backups']} Bellman backups, "
                   f"residual {s['final_residual']:.3g} ({s['final_relative_residual']:.2g} of max |V|), "
                   f"{'converged' if s['converged'] else 'NOT converged'}")
-        print(f"reward {m['reward']['name']}; covers rotors {m['covers_rotors']}; built in {m['build']['seconds']:.0f} s")
+        print(f"reward {m['reward']['name']}; covers rotors {m['covers_rotors']}; "
+              f"built in {m['build']['seconds']:.0f} s")
         print(f"table: {npz}\nmetadata: {meta}")
         return 0 if all(m[part]["converged"] for part in ("attitude", "altitude")) else 1
     if args.dp_command == "show":
@@ -197,7 +202,8 @@ def cmd_ddpg(args: argparse.Namespace) -> int:
         t = meta.get("training", {})
         print(f"{policy.source}: actor {meta['architecture']['sizes']}, vehicle {meta['vehicle']['name']}, "
               f"reward {meta.get('reward', {}).get('name')}, seed {t.get('seed')}")
-        print(f"trained: {t.get('env_steps')} env steps ({t.get('episode_equivalents_170s', 0):.0f} episodes of 170 s), "
+        print(f"trained: {t.get('env_steps')} env steps "
+              f"({t.get('episode_equivalents_170s', 0):.0f} episodes of 170 s), "
               f"{t.get('updates')} updates, {t.get('wall_time_s')} s wall; stopped: {t.get('stopped')}")
         print(json.dumps({"final_eval": t.get("final_eval"), "code_version": meta.get("code_version")}, indent=1))
         return 0
@@ -228,7 +234,8 @@ def cmd_ddpg(args: argparse.Namespace) -> int:
           f"{result.wall_s:.0f} s wall")
     if init is not None:
         print(f"held-out evaluation: success {init.success_rate:.3f} -> {ev.success_rate:.3f} "
-              f"(in band {init.loose_success_rate:.3f} -> {ev.loose_success_rate:.3f}), return {init.mean_return:.1f} -> "
+              f"(in band {init.loose_success_rate:.3f} -> {ev.loose_success_rate:.3f}), "
+              f"return {init.mean_return:.1f} -> "
               f"{ev.mean_return:.1f}")
     print(f"policy: {result.policy_path}")
     print(f"log: {out / 'log.csv'}, curve: {out / 'training.png'}")
@@ -240,7 +247,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     p = sub.add_parser("eval", help="fly every run of a scenario, batched, without DDS; print and save metrics")
-    p.add_argument("scenario", help="scenario file, or a name under config/scenarios (e.g. nominal, table3/ic1_u_rotor4)")
+    p.add_argument("scenario",
+                   help="scenario file, or a name under config/scenarios (e.g. nominal, table3/ic1_u_rotor4)")
     p.add_argument("--controller", help="controller name (default: the scenario's)")
     p.add_argument("--out", help="write metrics JSON here")
     p.add_argument("--plot", help="write a PNG plot here")
