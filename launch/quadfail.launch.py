@@ -1,41 +1,58 @@
-"""Launch the quadfail graph on a full ROS 2 install:
+"""Fly a scenario through the quadfail graph on a full ROS 2 install, recorded, and end when the run ends:
 
-    ros2 launch quadfail quadfail.launch.py scenario:=nominal controller:=baseline mode:=lockstep
+    ros2 launch quadfail quadfail.launch.py scenario:=demo controller:=dp [mode:=realtime] [record:=false]
+        [run_dir:=bags/my_run]
 
-It starts the same three nodes with the same parameters as `quadfail fly` (quadfail_ros/bringup.py,
-`graph_nodes`); keep the two equivalent. It cannot run here (PyPI has no `launch`), so no test runs it;
-test_package_layout checks it is installed.
+A thin reading of `quadfail_ros.bringup.launch_nodes`, the node list `quadfail fly` starts, so the two
+cannot drift (test/test_launch.py). The launch shuts down once the recorder has closed its bag (it exits
+by itself at the end of the run), or, without a recorder, when the sim exits; if the sim ends and the
+recorder does not follow within STOP_AFTER_SIM_S, the launch ends anyway (SIGINT closes the bag).
 """
 
 # LaunchDescription from its own module: as plain `launch`, ruff and mypy take this repo's launch/ folder for the
 # package (first-party, and without the name); `launch.launch_description` is where the package defines it.
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler, TimerAction
+from launch.event_handlers import OnProcessExit
+from launch.events import Shutdown
+from launch.launch_context import LaunchContext
 from launch.launch_description import LaunchDescription
-from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+
+from quadfail_ros.bringup import STOP_TIMEOUT_S, launch_nodes
+
+STOP_AFTER_SIM_S = STOP_TIMEOUT_S
+ARGUMENTS = (
+    ("scenario", "nominal", "scenario file or shipped name (config/scenarios)"),
+    ("controller", "", "controller name (default: the scenario's)"),
+    ("mode", "lockstep", "lockstep or realtime"),
+    ("record", "true", "record every topic into <run_dir>/bag (false: fly unrecorded)"),
+    ("run_dir", "", "folder for the bag and trajectory.npz (default bags/<scenario>-<time>)"),
+)
+
+
+def _flight(context: LaunchContext) -> list:
+    args = {name: context.launch_configurations.get(name, default) for name, default, _ in ARGUMENTS}
+    if args["mode"] not in ("lockstep", "realtime"):
+        raise ValueError(f"mode must be lockstep or realtime, got {args['mode']!r}")
+    if args["record"].lower() not in ("true", "false"):
+        raise ValueError(f"record must be true or false, got {args['record']!r}")
+    record = args["record"].lower() == "true"
+    nodes = launch_nodes(args["scenario"], controller=args["controller"] or None, realtime=args["mode"] == "realtime",
+                         record=record, run_dir=args["run_dir"] or None)
+    actions = [Node(package="quadfail", executable=n.executable, name=n.name, parameters=[n.params], output="screen")
+               for n in nodes]
+    sim = actions[-1]
+    end = EmitEvent(event=Shutdown(reason="the run ended"))
+    if not record:
+        return [*actions, RegisterEventHandler(OnProcessExit(target_action=sim, on_exit=[end]))]
+    recorder = actions[0]
+    late = TimerAction(period=STOP_AFTER_SIM_S, actions=[EmitEvent(event=Shutdown(reason="the recorder did not end"))])
+    return [*actions, RegisterEventHandler(OnProcessExit(target_action=recorder, on_exit=[end])),
+            RegisterEventHandler(OnProcessExit(target_action=sim, on_exit=[late]))]
 
 
 def generate_launch_description() -> LaunchDescription:
-    scenario = LaunchConfiguration("scenario")
-    controller = LaunchConfiguration("controller")
-    mode = LaunchConfiguration("mode")
-    use_rotor_health = LaunchConfiguration("use_rotor_health")
-    detector = LaunchConfiguration("detector")
     return LaunchDescription([
-        DeclareLaunchArgument("scenario", default_value="nominal", description="scenario file or shipped name"),
-        DeclareLaunchArgument("controller", default_value="baseline", description="controller registry name"),
-        DeclareLaunchArgument("mode", default_value="lockstep", description="lockstep or realtime"),
-        DeclareLaunchArgument("use_rotor_health", default_value="true",
-                              description="the controller is told rotor health "
-                                          "(the scenario's controller_knows_fault)"),
-        DeclareLaunchArgument("detector", default_value="false",
-                              description="the controller's fault detector estimates rotor health (the scenario's "
-                                          "detector; needs use_rotor_health false)"),
-        Node(package="quadfail", executable="fault_injector", name="fault_injector",
-             parameters=[{"scenario": scenario}]),
-        Node(package="quadfail", executable="controller", name="controller",
-             parameters=[{"scenario": scenario, "controller": controller, "use_rotor_health": use_rotor_health,
-                          "detector": detector, "mode": mode}]),
-        Node(package="quadfail", executable="sim", name="sim",
-             parameters=[{"scenario": scenario, "mode": mode, "exit_on_end": True}]),
+        *(DeclareLaunchArgument(name, default_value=default, description=text) for name, default, text in ARGUMENTS),
+        OpaqueFunction(function=_flight),
     ])

@@ -1,6 +1,7 @@
 """`quadfail fly`: start the graph (each node its own OS process, real DDS between them), fly the
-scenario to its end, stop every process, report. The launch file `launch/quadfail.launch.py`
-starts the same nodes with the same parameters on a full ROS install."""
+scenario to its end, stop every process, report. `graph_nodes` is the one list of a flight's nodes and
+their parameters: `quadfail fly` starts it here, and `launch/quadfail.launch.py` hands `launch_nodes`
+to `ros2 launch` on a full ROS install, so the two cannot drift."""
 
 from __future__ import annotations
 
@@ -37,7 +38,8 @@ def wait_for_log(node: NodeProcess, text: str, timeout_s: float) -> bool:
 @dataclass
 class NodeProcess:
     name: str
-    module: str
+    executable: str  # as `ros2 run quadfail <executable>` names it (setup.py ENTRY_POINTS)
+    module: str  # whose main() the executable runs
     params: dict
     process: subprocess.Popen | None = None
     log_path: Path | None = None
@@ -69,22 +71,46 @@ def graph_nodes(scenario_path: str, controller: str | None, realtime: bool, traj
     sc = load_scenario(scenario_path)
     extra = extra or {}
     mode = "realtime" if realtime else "lockstep"
-    recorder = [NodeProcess("recorder", "quadfail_bag.recorder", {
+    recorder = [NodeProcess("recorder", "recorder", "quadfail_bag.recorder", {
         "bag": str(bag), "scenario": scenario_path, "run": run, "controller": controller or sc.controller,
         "exit_on_run_end": True, **extra.get("recorder", {})})] if bag else []
     return [
         *recorder,
-        NodeProcess("fault_injector", "quadfail_fault.node", {"scenario": scenario_path, "wait_for_recorder": bool(bag),
-                                                              **extra.get("fault_injector", {})}),
-        NodeProcess("controller", "quadfail_controller.node", {
+        NodeProcess("fault_injector", "fault_injector", "quadfail_fault.node", {
+            "scenario": scenario_path, "wait_for_recorder": bool(bag), **extra.get("fault_injector", {})}),
+        NodeProcess("controller", "controller", "quadfail_controller.node", {
             "scenario": scenario_path, "controller": controller or sc.controller,
             "use_rotor_health": sc.controller_knows_fault, "detector": sc.detector, "mode": mode,
             "wait_for_recorder": bool(bag), **extra.get("controller", {})}),
-        NodeProcess("sim", "quadfail_sim.node", {
+        NodeProcess("sim", "sim", "quadfail_sim.node", {
             "scenario": scenario_path, "run": run, "mode": mode, "exit_on_end": True,
             "wait_for_subscribers": 2 if bag else 1, "wait_for_recorder": bool(bag),
             "trajectory_out": str(trajectory_out), **extra.get("sim", {})}),
     ]
+
+
+def default_run_dir(scenario: Scenario) -> Path:
+    return Path("bags") / f"{scenario.name}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
+
+
+def check_controller(scenario: Scenario, controller: str | None) -> None:
+    from quadfail_controller.registry import UnknownControllerError, available_controllers
+
+    if (controller or scenario.controller) not in available_controllers():
+        raise UnknownControllerError(f"unknown controller {controller or scenario.controller!r}; available: "
+                                     f"{', '.join(available_controllers())}")
+
+
+def launch_nodes(scenario_name: str, controller: str | None = None, realtime: bool = False, record: bool = True,
+                 run_dir: Path | None = None) -> list[NodeProcess]:
+    """The nodes `ros2 launch quadfail quadfail.launch.py` starts: `quadfail fly`'s, recorded unless told not
+    to, into run_dir (default bags/<scenario>-<time>/: bag/ and trajectory.npz). The sim is last."""
+    scenario_path = str(resolve_scenario_path(scenario_name).resolve())
+    sc = load_scenario(scenario_path)
+    check_controller(sc, controller)
+    run_dir = Path(run_dir) if run_dir else default_run_dir(sc)
+    return graph_nodes(scenario_path, controller, realtime, run_dir / "trajectory.npz",
+                       bag=run_dir / "bag" if record else None)
 
 
 @dataclass
@@ -99,15 +125,11 @@ class FlightResult:
 
 def fly(scenario_name: str, controller: str | None = None, realtime: bool = False, run_dir: Path | None = None,
         timeout_s: float | None = None, extra: dict | None = None, echo=print, record: bool = True) -> FlightResult:
-    from quadfail_controller.registry import UnknownControllerError, available_controllers
-
     scenario_path = str(resolve_scenario_path(scenario_name).resolve())
     sc = load_scenario(scenario_path)
-    if (controller or sc.controller) not in available_controllers():
-        raise UnknownControllerError(f"unknown controller {controller or sc.controller!r}; available: "
-                                     f"{', '.join(available_controllers())}")
+    check_controller(sc, controller)
     if run_dir is None:
-        run_dir = Path("bags") / f"{sc.name}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
+        run_dir = default_run_dir(sc)
     run_dir.mkdir(parents=True, exist_ok=True)
     trajectory = run_dir / "trajectory.npz"
     bag = run_dir / "bag" if record else None
