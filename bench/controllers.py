@@ -28,13 +28,12 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 if hasattr(os, "sched_setaffinity"):
     os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
 
-import numpy as np  # noqa: E402
+import numpy as np
 
 from quadfail_controller.base import Observation
-from quadfail_controller.registry import make_controller# noqa: E402
-from quadfail_core.scenario import plant_vehicle  # noqa: E402
-from quadfail_core.scenario import load_scenario  # noqa: E402
-from quadfail_core.wire import observation_from_state  # noqa: E402
+from quadfail_controller.registry import make_controller
+from quadfail_core.scenario import load_scenario, plant_vehicle
+from quadfail_core.wire import observation_from_state
 
 DEFAULT_CALLS = {"baseline": 20000, "dp": 20000, "dp-paper": 300, "ddpg": 20000}
 
@@ -51,7 +50,7 @@ def inputs(count: int, seed: int = 7):
 def percentiles(ns: np.ndarray) -> dict:
     us = ns / 1e3
     return {"p50_us": float(np.percentile(us, 50)), "p99_us": float(np.percentile(us, 99)),
-            "mean_us": float(us.mean()), "max_us": float(us.max()), "calls": int(len(us))}
+            "mean_us": float(us.mean()), "max_us": float(us.max()), "calls": len(us)}
 
 
 def time_controller(name: str, calls: int) -> dict:
@@ -155,7 +154,8 @@ def main(argv=None) -> int:
     if args.batch is not None:
         for row in batched_throughput("ddpg", tuple(args.batch) or (1, 64, 256, 1000)):
             results.append(row)
-            print(f"ddpg x{row['vehicles']:<5d} {row['us_per_call']:10.1f} us per call, {row['us_per_vehicle']:6.2f} us per "
+            print(f"ddpg x{row['vehicles']:<5d} {row['us_per_call']:10.1f} us per call, "
+                  f"{row['us_per_vehicle']:6.2f} us per "
                   f"vehicle, {row['vehicle_steps_per_s']:12,.0f} vehicle-steps/s", flush=True)
     if args.json:
         doc = {"machine": platform.machine(), "processor": platform.processor(), "python": platform.python_version(),

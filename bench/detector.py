@@ -29,20 +29,21 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from quadfail_controller.base import Observation
-from quadfail_controller.registry import make_controller# noqa: E402
+from quadfail_controller.registry import make_controller
+from quadfail_core.scenario import load_scenario
 from quadfail_core.target import Target
-from quadfail_core.scenario import load_scenario  # noqa: E402
-from quadfail_fault.detector import DetectorConfig, FaultDetector  # noqa: E402
-from quadfail_sim.noise import SensorNoise  # noqa: E402
-from quadfail_core.vehicle import Vehicle, load_vehicle  # noqa: E402
-from quadfail_sim.simulator import BatchSimulator  # noqa: E402
-from quadfail_core.wire import observation_from_state  # noqa: E402
+from quadfail_core.vehicle import Vehicle, load_vehicle
+from quadfail_core.wire import observation_from_state
+from quadfail_fault.detector import DetectorConfig, FaultDetector
+from quadfail_sim.noise import SensorNoise
+from quadfail_sim.simulator import BatchSimulator
 
 PERIOD_S = 0.01
 HEALTHY_SCENARIO = "detection/healthy_noisy_1000.yaml"
@@ -63,7 +64,8 @@ class Flight:
 
 
 def fly(vehicle: Vehicle, states: np.ndarray, duration_s: float, noise_std: np.ndarray, seed: int,
-        fault_rotor: np.ndarray | None = None, fault_time_s: float = np.inf, fault_effectiveness: np.ndarray | None = None,
+        fault_rotor: np.ndarray | None = None, fault_time_s: float = np.inf,
+        fault_effectiveness: np.ndarray | None = None,
         target: Target = Target(), controller: str = "baseline", plant_vehicle: Vehicle | None = None,
         config: DetectorConfig = DetectorConfig(), refine_after_s: float = 1.0) -> Flight:
     """Fly len(states) runs in closed loop with the detector in it; run j loses rotor fault_rotor[j]
@@ -77,6 +79,7 @@ def fly(vehicle: Vehicle, states: np.ndarray, duration_s: float, noise_std: np.n
     noise = SensorNoise(noise_std, seed, n)
     faulty = np.ones((n, 4))
     if fault_rotor is not None:
+        assert fault_effectiveness is not None, "fault_rotor needs fault_effectiveness"
         rows = np.flatnonzero(fault_rotor > 0)
         faulty[rows, fault_rotor[rows] - 1] = fault_effectiveness[rows]
     at_detection = np.full(n, np.nan)
@@ -121,7 +124,7 @@ def healthy(vehicle: Vehicle, runs: int, duration_s: float, noise_std: np.ndarra
     after_loss = detected & (flight.detection_time_s >= flight.lost_time_s)
     alarms = np.flatnonzero(detected & ~after_loss)
     return {"case": "healthy" + (f" mass,inertia x{mismatch}" if mismatch is not None else ""), "runs": runs,
-            "duration_s": duration_s, "false_alarms": int(len(alarms)),
+            "duration_s": duration_s, "false_alarms": len(alarms),
             "lost": int(np.isfinite(flight.lost_time_s).sum()), "detections_after_loss": int(after_loss.sum()),
             "alarm_runs": alarms[:20].tolist(), "alarm_times_s": flight.detection_time_s[alarms][:20].tolist(),
             "wall_s": wall}
@@ -167,8 +170,10 @@ def faults(vehicle: Vehicle, seeds: int, noise_std: np.ndarray, effectiveness_le
                 "right": int(right.sum()), "wrong": int(wrong.sum()), "early": int(early.sum()),
                 "missed": int((f.detected_rotor == 0).sum()),
                 "within_0.2s": int((right & (delay <= 0.2 + 1e-9)).sum()),
-                "delay_median_s": float(np.median(d)) if len(d) else None, "delay_max_s": float(d.max()) if len(d) else None,
-                "per_rotor_delay_max_s": [float(delay[right & (rotor == r)].max()) if (right & (rotor == r)).any() else None
+                "delay_median_s": float(np.median(d)) if len(d) else None,
+                "delay_max_s": float(d.max()) if len(d) else None,
+                "per_rotor_delay_max_s": [float(delay[right & (rotor == r)].max())
+                                          if (right & (rotor == r)).any() else None
                                           for r in range(1, 5)],
                 "estimate_error_at_detection": _spread(f.effectiveness_at_detection[right] - eff),
                 "estimate_error_1s_later": _spread(f.effectiveness_later[right] - eff),
@@ -217,7 +222,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     vehicle = load_vehicle("hummingbird")
-    config = DetectorConfig(**dict(_config_field(item) for item in args.config))
+    overrides: dict[str, Any] = dict(_config_field(item) for item in args.config)
+    config = DetectorConfig(**overrides)
     noise_std = scenario_noise() * args.noise_scale
     print(f"sensor noise std (U V W P Q R phi theta psi X Y Z): {np.round(noise_std, 4).tolist()}", flush=True)
     results = {"noise_std": noise_std.tolist(), "config": dataclasses.asdict(config), "healthy": [], "faults": []}
@@ -229,7 +235,8 @@ def main(argv=None) -> int:
             results["healthy"].append(r)
             print(f"{r['case']:32s} {r['runs']:5d} runs x {r['duration_s']:.0f} s: false alarms {r['false_alarms']}"
                   f"  (baseline lost {r['lost']}, detections after that {r['detections_after_loss']};"
-                  f" alarm runs {r['alarm_runs']} at {np.round(r['alarm_times_s'], 2).tolist()})  [{r['wall_s']:.0f} s]",
+                  f" alarm runs {r['alarm_runs']} at {np.round(r['alarm_times_s'], 2).tolist()})"
+                  f"  [{r['wall_s']:.0f} s]",
                   flush=True)
     if not args.skip_faults:
         print("case            eff   runs right wrong early missed <=0.2s  delay med/max [s]  per-rotor max [s]"

@@ -35,9 +35,8 @@ def pingpong_role(role: str, steps: int, out: str) -> None:
     """One side of the bare ping-pong, run in its own process."""
     import rclpy
     from nav_msgs.msg import Odometry
-    from std_msgs.msg import Float64MultiArray
-
     from rclpy.signals import SignalHandlerOptions
+    from std_msgs.msg import Float64MultiArray
 
     from quadfail_ros import topics
     from quadfail_ros.process import make_executor
@@ -87,7 +86,8 @@ def bare_pingpong(steps: int) -> float:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "ping.json"
         env = dict(os.environ)
-        pong = subprocess.Popen([sys.executable, __file__, "--role", "pong", "--steps", str(steps), "--out", str(out)], env=env)
+        pong = subprocess.Popen([sys.executable, __file__, "--role", "pong", "--steps", str(steps), "--out", str(out)],
+                                env=env)
         try:
             subprocess.run([sys.executable, __file__, "--role", "ping", "--steps", str(steps), "--out", str(out)],
                            env=env, check=True, timeout=600)
@@ -136,7 +136,7 @@ def realtime_latency(seconds: float, rate_hz: int, record: bool = False) -> dict
     def pct(values, q):
         return float(np.percentile(values, q)) if len(values) else float("nan")
 
-    return {"rate_hz": rate_hz, "seconds": seconds, "periods": periods, "answers": int(len(latency_ms)),
+    return {"rate_hz": rate_hz, "seconds": seconds, "periods": periods, "answers": len(latency_ms),
             "p50_ms": pct(latency_ms, 50), "p99_ms": pct(latency_ms, 99), "max_ms": pct(latency_ms, 100),
             "steady_p50_ms": pct(steady, 50), "steady_p99_ms": pct(steady, 99),
             "late_commands": int(counts["late_commands"]), "accepted": int(counts["accepted"]), "record": record}
@@ -165,7 +165,7 @@ def main() -> int:
     loop = full_loop(args.steps)
     print(f"(b) full lockstep loop, 3 processes:         {loop:8.0f} steps/s")
     print(f"(b)/(a) = {loop / bare:.2f}")
-    out = {"bare_pingpong_hz": bare, "lockstep_loop_hz": loop, "ratio": loop / bare}
+    out: dict[str, object] = {"bare_pingpong_hz": bare, "lockstep_loop_hz": loop, "ratio": loop / bare}
     if args.realtime:
         rt = realtime_latency(args.seconds, args.rate, args.record)
         print(f"(c) real time at {rt['rate_hz']} Hz for {rt['seconds']:g} s ({rt['periods']} periods"

@@ -24,6 +24,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import yaml
 
@@ -137,13 +138,14 @@ def trial(rate: float, seconds: float, tmp: Path, bare: bool = False) -> dict:
     bag, out, counted = run / "bag", run / "blaster.json", run / "counter.json"
     command = [sys.executable, __file__, "--role", "count", "--out", str(counted)] if bare else \
         [sys.executable, "-m", "quadfail_bag.recorder", "--ros-args", "-p", f"bag:={bag}"]
-    recorder = subprocess.Popen(command, stdout=open(run / "recorder.log", "w"), stderr=subprocess.STDOUT,
-                                start_new_session=True)
+    with open(run / "recorder.log", "w") as log:  # the child keeps its own copy of the file
+        recorder = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     blaster = None
     try:
-        blaster = subprocess.Popen([sys.executable, __file__, "--role", "blast", "--rate", str(rate),
-                                    "--seconds", str(seconds), "--out", str(out)],
-                                   stdout=open(run / "blaster.log", "w"), stderr=subprocess.STDOUT, start_new_session=True)
+        with open(run / "blaster.log", "w") as log:
+            blaster = subprocess.Popen([sys.executable, __file__, "--role", "blast", "--rate", str(rate),
+                                        "--seconds", str(seconds), "--out", str(out)],
+                                       stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
         deadline = time.monotonic() + 60
         while not Path(str(out) + ".start").exists() and blaster.poll() is None and time.monotonic() < deadline:
             time.sleep(0.005)
@@ -160,7 +162,8 @@ def trial(rate: float, seconds: float, tmp: Path, bare: bool = False) -> dict:
     sent = json.loads(out.read_text())
     if bare:
         if not counted.exists():
-            raise RuntimeError(f"the counter wrote no counts (exit {code}): {(run / 'recorder.log').read_text()[-2000:]}")
+            raise RuntimeError(f"the counter wrote no counts (exit {code}): "
+                               f"{(run / 'recorder.log').read_text()[-2000:]}")
         counts = json.loads(counted.read_text())
     else:
         meta = bag / "metadata.yaml"
@@ -179,8 +182,8 @@ def trial(rate: float, seconds: float, tmp: Path, bare: bool = False) -> dict:
 def lossless_rate(seconds: float, max_rate: float, echo, bare: bool = False) -> tuple[float, bool, list[dict]]:
     """The highest rate sent without loss (as achieved by the publisher); whether a loss bounded it."""
     trials = []
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
 
         def run(rate):
             t = trial(rate, seconds, tmp, bare)
@@ -206,7 +209,8 @@ def lossless_rate(seconds: float, max_rate: float, echo, bare: bool = False) -> 
         saturated = trial(SATURATE_RATE, seconds, tmp, bare)  # far above: what it takes, losing the rest
         saturated["taken_per_s"] = saturated["recorded"] / saturated["sent"] * saturated["achieved_rate"]
         trials.append(saturated)
-        echo(f"    {SATURATE_RATE:8.0f}/s asked, {saturated['achieved_rate']:8.0f}/s sent: {saturated['recorded']:7d} of "
+        echo(f"    {SATURATE_RATE:8.0f}/s asked, {saturated['achieved_rate']:8.0f}/s sent: "
+             f"{saturated['recorded']:7d} of "
              f"{saturated['sent']:7d} recorded, {saturated['cpu_us_per_message']:5.0f} us CPU per message: "
              f"takes {saturated['taken_per_s']:.0f}/s when saturated")
     best = max((t["achieved_rate"] for t in trials if t["lossless"] and t["rate"] == good), default=0.0)
@@ -233,8 +237,9 @@ def lockstep(steps: int, record: bool) -> dict:
         if not flight.ok:
             raise RuntimeError(f"the graph flight failed: {flight.problems}")
         wall = _sim_wall_s(run_dir)
-        result = {"steps": steps, "wall_s": wall, "steps_per_s": steps / wall}
+        result: dict[str, Any] = {"steps": steps, "wall_s": wall, "steps_per_s": steps / wall}
         if record:
+            assert flight.bag is not None
             info = yaml.safe_load((flight.bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
             result["messages"] = info["message_count"]
             result["messages_per_s"] = info["message_count"] / wall
@@ -272,7 +277,7 @@ def main() -> int:
     echo = lambda line: print(line, flush=True)  # noqa: E731
     print(f"(a) recorder process, Odometry raw on the lockstep QoS, {args.seconds:g} s per rate:", flush=True)
     best, bounded, trials = lossless_rate(args.seconds, args.max_rate, echo)
-    print(f"(a0) the same blast into a bare rclpy subscriber that only counts (raw, same QoS):", flush=True)
+    print("(a0) the same blast into a bare rclpy subscriber that only counts (raw, same QoS):", flush=True)
     bare, bare_bounded, bare_trials = lossless_rate(args.seconds, args.max_rate, echo, bare=True)
     with_rec = lockstep(args.steps, record=True)
     without = lockstep(args.steps, record=False)
@@ -281,7 +286,8 @@ def main() -> int:
           f"saturated it writes {trials[-1]['taken_per_s']:.0f}/s")
     print(f"(a0) bare rclpy subscriber, same:            {bare:8.0f} messages/s{more(bare_bounded)}; "
           f"saturated it takes {bare_trials[-1]['taken_per_s']:.0f}/s")
-    print(f"(b)  lockstep loop recorded, {args.steps} steps:    {with_rec['messages_per_s']:8.0f} messages/s into the bag "
+    print(f"(b)  lockstep loop recorded, {args.steps} steps:    "
+          f"{with_rec['messages_per_s']:8.0f} messages/s into the bag "
           f"({with_rec['messages']} messages, {with_rec['steps_per_s']:.0f} steps/s"
           f"{', MISSING ' + str(with_rec['missing']) if with_rec['missing'] else ', none missing'})")
     print(f"     lockstep loop without the recorder:      {without['steps_per_s']:8.0f} steps/s")

@@ -33,9 +33,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from quadfail_sim import dynamics, simulator  # noqa: E402
-from quadfail_core.vehicle import load_vehicle  # noqa: E402
-from quadfail_core.state import N_STATES, P, PHI, PSI, Q, R, THETA, U, V, W, ZN  # noqa: E402
+from quadfail_core.state import N_STATES, PHI, PSI, THETA, ZN, P, Q, R, U, V, W
+from quadfail_core.vehicle import load_vehicle
+from quadfail_sim import dynamics, simulator
 
 CONTROL_PERIOD_S = 0.01
 STEP_S = 0.002
@@ -97,7 +97,7 @@ def time_batch(vehicle, n: int, seconds: float) -> dict:
         elapsed += durations[-1]
         periods += 1
         assert np.all(sim.active), "a vehicle stopped: the timing would be too good"
-    return summarize("numba BatchSimulator", sim._kernel.__name__, n, durations)
+    return summarize("numba BatchSimulator", getattr(sim._kernel, "__name__", "?"), n, durations)
 
 
 def time_python(vehicle, n: int, seconds: float, advance) -> dict:
@@ -203,8 +203,10 @@ def main(argv=None) -> int:
     print(f"plain Python vs compiled, 4 vehicles x 0.5 s: max |dx| = {diff:.3g}")
 
     results = []
-    print("\nvehicle-steps/s from the median call (mean over the time box, best call); us per vehicle-step of the median")
-    print(f"{'implementation':24s} {'kernel':15s} {'N':>5s} {'calls':>6s} {'median':>10s} {'mean':>10s} {'best':>10s} {'us/vstep':>9s}")
+    print("\nvehicle-steps/s from the median call (mean over the time box, best call); "
+          "us per vehicle-step of the median")
+    print(f"{'implementation':24s} {'kernel':15s} {'N':>5s} {'calls':>6s} {'median':>10s} {'mean':>10s} "
+          f"{'best':>10s} {'us/vstep':>9s}")
 
     def show(r):
         results.append(r)

@@ -163,7 +163,8 @@ def derivative(x, speed_cmd, effectiveness, p, dx):
 # --- RK4 --------------------------------------------------------------------------------------
 @njit(cache=True, error_model="numpy")
 def rk4_step(x, speed_cmd, effectiveness, p, dt, work):
-    """Classical fixed-step 4th-order Runge-Kutta: advance x (16,) in place by dt; the command and health are held over the step (zero-order hold).
+    """Classical fixed-step 4th-order Runge-Kutta: advance x (16,) in place by dt; the command and health
+    are held over the step (zero-order hold).
 
     work is a (5, 16) scratch array: k1..k4 and the trial state.
     """

@@ -14,6 +14,10 @@ import fcntl
 import os
 import tempfile
 
+import pytest
+
+from quadfail_core.vehicle import Vehicle, load_vehicle
+
 DOMAINS = range(1, 102)
 
 
@@ -43,3 +47,9 @@ os.environ.pop("ROS_STATIC_PEERS", None)
 
 def pytest_report_header(config):
     return f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST"
+
+
+@pytest.fixture(scope="session")
+def vehicle() -> Vehicle:
+    """The default vehicle, as the controllers and the detector model it."""
+    return load_vehicle("hummingbird")

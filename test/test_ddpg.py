@@ -16,18 +16,18 @@ import pytest
 import torch
 
 from quadfail_controller.base import Observation
-from quadfail_controller.registry import make_controller
-from quadfail_core.target import Target
 from quadfail_controller.baseline import BaselineController
 from quadfail_controller.ddpg.policy import DDPGController
 from quadfail_controller.ddpg.policy_file import PolicyFileError, load_policy, save_policy, shipped_policy_path
 from quadfail_controller.ddpg.train import Actor, Config, evaluate, make_policy, train
+from quadfail_controller.registry import make_controller
 from quadfail_controller.reward import HoverReward
 from quadfail_controller.symmetry import symmetry_frames
-from quadfail_eval.runner import run_scenario
 from quadfail_core.scenario import load_scenario
-from quadfail_core.vehicle import load_vehicle
 from quadfail_core.state import INDEX, ZN
+from quadfail_core.target import Target
+from quadfail_core.vehicle import load_vehicle
+from quadfail_eval.runner import run_scenario
 
 HUMMINGBIRD = load_vehicle("hummingbird")
 
@@ -95,7 +95,7 @@ def test_resume_continues_exactly(tmp_path):
     assert split.updates == full.updates and split.env_steps == full.env_steps
     a = load_policy(full.policy_path)
     b = load_policy(split.policy_path)
-    for (wa, ba), (wb, bb) in zip(a.layers, b.layers):
+    for (wa, ba), (wb, bb) in zip(a.layers, b.layers, strict=True):
         np.testing.assert_array_equal(wa, wb)
         np.testing.assert_array_equal(ba, bb)
 
@@ -153,7 +153,7 @@ def test_policy_file_round_trip(tmp_path):
     assert list(policy.sizes) == [11, 8, 8, 3]
     ctrl = DDPGController(HUMMINGBIRD, Target(), policy=path)
     ctrl.reset(1)
-    out = ctrl.act(Observation(0.0, np.zeros((1, 12)) + [[0] * 11 + [-100.0]], np.array([[1.0, 1.0, 1.0, 0.0]])), 0.01)
+    out = ctrl.act(Observation(0.0, np.array([[*[0.0] * 11, -100.0]]), np.array([[1.0, 1.0, 1.0, 0.0]])), 0.01)
     assert out.shape == (1, 4) and out[0, 3] == 0.0 and np.all((out >= 0) & (out <= 838.0))
 
 
@@ -174,7 +174,7 @@ def test_corrupt_file_is_refused_by_its_sidecar(tmp_path, where):
     at = int(len(data) * where)
     data[at] ^= 0xA5
     path.write_bytes(bytes(data))
-    with pytest.raises(PolicyFileError, match="SHA-256.*corrupt"):
+    with pytest.raises(PolicyFileError, match=r"SHA-256.*corrupt"):
         load_policy(path)
 
 
@@ -233,7 +233,7 @@ def test_mismatched_spec_is_refused(tmp_path, change, match):
 
 def test_policy_for_another_vehicle_is_refused(tmp_path):
     path = _policy_file(tmp_path)
-    with pytest.raises(PolicyFileError, match="trained for vehicle 'hummingbird'.*x500"):
+    with pytest.raises(PolicyFileError, match=r"trained for vehicle 'hummingbird'.*x500"):
         DDPGController(load_vehicle("x500"), Target(), policy=path)
     quadratic = load_vehicle("hummingbird", thrust_model="quadratic")  # same name, other physics
     with pytest.raises(PolicyFileError, match="thrust_model"):
@@ -270,7 +270,8 @@ def test_pickled_code_is_refused_without_running(tmp_path):
         DDPGController(HUMMINGBIRD, Target(), policy=evil)
     assert not marker.exists()
     # the payload is real: an unsafe load runs it (in a child process)
-    code = f"import pickle, sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); pickle.loads(open({str(raw)!r}, 'rb').read())"
+    code = (f"import pickle, sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); "
+            f"pickle.loads(open({str(raw)!r}, 'rb').read())")
     subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=60)
     assert marker.exists()
 
@@ -306,9 +307,9 @@ def test_each_rotor_loss_flies_as_the_mirror_image_of_rotor_4(rotor):
 
     from quadfail_core.faults import RotorFault
     runs = {}
-    for k, x0 in ((rotor, x), (4, None)):
+    for k in (rotor, 4):
         sc = dataclasses.replace(base, duration_s=3.0, faults=(RotorFault(rotor=k, time_s=0.0, effectiveness=0.0),),
-                                 initial_state=x if x0 is not None else x)
+                                 initial_state=x)
         runs[k] = sc
     # rotor k's flight
     res_k = run_scenario(runs[rotor], "ddpg", trace_runs=1)

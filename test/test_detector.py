@@ -8,21 +8,15 @@ import pytest
 
 from quadfail_controller.base import Observation
 from quadfail_controller.registry import make_controller
-from quadfail_core.target import Target
 from quadfail_core.scenario import load_scenario
+from quadfail_core.target import Target
+from quadfail_core.wire import observation_from_state
 from quadfail_fault.detector import DetectorConfig, FaultDetector
 from quadfail_sim.noise import SensorNoise
-from quadfail_core.vehicle import load_vehicle
 from quadfail_sim.simulator import BatchSimulator
-from quadfail_core.wire import observation_from_state
 
 PERIOD_S = 0.01
 HEALTHY = "detection/healthy_noisy_1000.yaml"
-
-
-@pytest.fixture(scope="module")
-def vehicle():
-    return load_vehicle("hummingbird")
 
 
 @pytest.fixture(scope="module")
@@ -137,7 +131,7 @@ def test_half_effectiveness_is_isolated_and_estimated(vehicle, noise_std):
 
 def test_small_losses_below_the_deficit_threshold_are_not_reported(vehicle, noise_std):
     config = DetectorConfig()
-    rotor, eff = single_faults(1, 1.0 - 0.5 * config.min_deficit)
+    _rotor, eff = single_faults(1, 1.0 - 0.5 * config.min_deficit)
     loop = Loop(vehicle, hover_states(4), noise_std, seed=8)
     loop.fly(1.0)
     detector = loop.fly(1.0, effectiveness=eff)

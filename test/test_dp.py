@@ -8,22 +8,17 @@ import pytest
 
 from quadfail_cli.main import main as quadfail
 from quadfail_controller.base import Controller, Observation
-from quadfail_controller.registry import available_controllers, make_controller
-from quadfail_controller.symmetry import symmetry_transform
 from quadfail_controller.dp import kernels
 from quadfail_controller.dp.frame import reduced_attitude, state_from_reduced
 from quadfail_controller.dp.policy import DPController, default_table_path
 from quadfail_controller.dp.table import TableError, load_table
-from quadfail_eval.runner import run_scenario
+from quadfail_controller.registry import available_controllers, make_controller
+from quadfail_controller.symmetry import symmetry_transform
 from quadfail_core.scenario import load_scenario
-from quadfail_core.vehicle import load_vehicle
-from quadfail_sim.simulator import BatchSimulator
 from quadfail_core.state import ZN
-
-
-@pytest.fixture(scope="module")
-def vehicle():
-    return load_vehicle("hummingbird")
+from quadfail_core.vehicle import load_vehicle
+from quadfail_eval.runner import run_scenario
+from quadfail_sim.simulator import BatchSimulator
 
 
 @pytest.fixture(scope="module")
@@ -100,7 +95,7 @@ def test_small_table_beats_constant_speed_on_nominal(small_table, vehicle):
     const = run_scenario(sc, ConstantSpeed(vehicle, sc.target)).runs[0]
     assert dp.success and dp.hover_time_s == 60.0
     lo, hi = dp.altitude_band_m
-    assert 98.0 <= lo and hi <= 102.0
+    assert lo >= 98.0 and hi <= 102.0
     assert const.time_in_band_s < 10.0 and not const.success
 
 
@@ -159,7 +154,7 @@ def test_corrupt_array_is_refused(table_copy):
     arrays["attitude_policy"] = arrays["attitude_policy"].copy()
     arrays["attitude_policy"][5, 0] += 0.25
     np.savez(npz, **arrays)
-    with pytest.raises(TableError, match="attitude_policy.*does not match its metadata"):
+    with pytest.raises(TableError, match=r"attitude_policy.*does not match its metadata"):
         load_table(npz)
 
 
@@ -170,7 +165,7 @@ def test_corrupt_zip_bytes_are_refused(table_copy):
         info = z.getinfo("attitude_policy.npy")
     data[info.header_offset + 200] ^= 0xFF  # inside the compressed member
     npz.write_bytes(bytes(data))
-    with pytest.raises(TableError, match="attitude_policy|corrupt"):
+    with pytest.raises(TableError, match=r"attitude_policy|corrupt"):
         load_table(npz)
 
 
@@ -190,7 +185,7 @@ def test_bad_metadata_is_refused(table_copy):
         load_table(npz)
 
 
-executed = []
+executed: list[str] = []
 
 
 class Payload:
@@ -205,7 +200,7 @@ def test_pickled_object_array_is_refused_without_running_it(table_copy):
     arrays["altitude_policy"] = np.array([Payload(), Payload()], dtype=object)
     np.savez(npz, **arrays)  # numpy pickles object arrays: the payload is in the file
     assert b"append" in zipfile.ZipFile(npz).read("altitude_policy.npy")
-    with pytest.raises(TableError, match="altitude_policy.*not plain numbers"):
+    with pytest.raises(TableError, match=r"altitude_policy.*not plain numbers"):
         load_table(npz)
     assert executed == []
 
@@ -215,7 +210,7 @@ def test_table_for_another_vehicle_is_refused(small_table):
     with pytest.raises(TableError, match="built for vehicle 'hummingbird', not 'x500'"):
         DPController(x500, load_scenario("nominal").target, table=small_table)
     quadratic = load_vehicle("hummingbird", thrust_model="quadratic")
-    with pytest.raises(TableError, match="other parameters.*thrust_model"):
+    with pytest.raises(TableError, match=r"other parameters.*thrust_model"):
         small_table.check_vehicle(quadratic)
 
 

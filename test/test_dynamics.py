@@ -17,12 +17,22 @@ import pytest
 import yaml
 
 from quadfail_core.kinematics import rotation_body_to_ned
-from quadfail_sim.dynamics import (FLOOR_THRUST, K_INFLOW, K_INPLANE, K_STATIC, N_PLANT, ROTOR_INERTIA, derivative,
-                                   pack_vehicle, rotor_thrust, rotor_wrench)
-from quadfail_core.vehicle import ConfigError, load_vehicle, vehicle_from_dict
 from quadfail_core.paths import vehicles_dir
+from quadfail_core.state import N_STATES, PHI, PSI, THETA, XN, YN, ZN, P, Q, R, U, V, W
+from quadfail_core.vehicle import ConfigError, load_vehicle, vehicle_from_dict
+from quadfail_sim.dynamics import (
+    FLOOR_THRUST,
+    K_INFLOW,
+    K_INPLANE,
+    K_STATIC,
+    N_PLANT,
+    ROTOR_INERTIA,
+    derivative,
+    pack_vehicle,
+    rotor_thrust,
+    rotor_wrench,
+)
 from quadfail_sim.simulator import GROUND, BatchSimulator
-from quadfail_core.state import N_STATES, P, PHI, PSI, Q, R, THETA, U, V, W, XN, YN, ZN
 
 VEHICLES = ("hummingbird", "x500")
 MODELS = ("quadratic", "blade_element")
@@ -174,7 +184,7 @@ def test_rotor_wrench_matches_independent_hub_velocity_sum(model):
     v2 = vehicle_from_dict({**yaml.safe_load((vehicles_dir() / "x500.yaml").read_text()),
                             "thrust_model": model,
                             "rotors": [{"x": float(a), "y": float(b), "z": float(z), "spin": int(s)}
-                                       for (a, b, z), s in zip(pos, vehicle.rotor_spin)]})
+                                       for (a, b, z), s in zip(pos, vehicle.rotor_spin, strict=True)]})
     p = pack_vehicle(v2)
     k_in, k_st, k_ip, floor = p[K_INFLOW], p[K_STATIC], p[K_INPLANE], p[FLOOR_THRUST]
     rng = np.random.default_rng(8)
@@ -271,7 +281,8 @@ def test_rotor_loss_steady_yaw_rate_with_rotor_drag():
     vehicle = load_vehicle("hummingbird", thrust_model="quadratic")
     p = pack_vehicle(vehicle)
     speeds, eff = _two_rotor_balance(vehicle, 3)
-    k_r, k_d, cmg = vehicle.angular_drag_nms2[2], vehicle.rotor_drag_coefficient, vehicle.moment_constant_m * vehicle.weight_n
+    k_r, k_d = vehicle.angular_drag_nms2[2], vehicle.rotor_drag_coefficient
+    cmg = vehicle.moment_constant_m * vehicle.weight_n
     b = k_d * speeds[0] * 2 * np.sum(vehicle.rotor_position_m[0, :2] ** 2)
     r_star = -(-b + math.sqrt(b * b + 4 * k_r * cmg)) / (2 * k_r)
     dx = deriv(plant({ZN: -100.0, R: r_star}, speeds), speeds, eff, p)

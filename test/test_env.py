@@ -11,14 +11,14 @@ from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode
 
 from quadfail_controller.base import Observation
-from quadfail_core.target import Target
 from quadfail_controller.baseline import BaselineController
+from quadfail_controller.env import ENV_ID, QuadFailEnv, QuadFailVectorEnv, fault_health, reset_vehicles
 from quadfail_controller.reward import REWARDS, AltitudeRateReward, SwitchedReward, get_reward
 from quadfail_core.faults import FaultSchedule, RotorFault
-from quadfail_controller.env import ENV_ID, QuadFailEnv, QuadFailVectorEnv, fault_health, reset_vehicles
+from quadfail_core.state import N_STATES, ZN, R
+from quadfail_core.target import Target
 from quadfail_core.vehicle import load_vehicle
 from quadfail_sim.simulator import BatchSimulator
-from quadfail_core.state import N_STATES, R, ZN
 
 # What check_env says about spaces we chose on purpose (module docstring): unbounded states, rad/s actions.
 EXPECTED_WARNINGS = ("symmetric and normalized", "minimum value is -infinity", "maximum value is infinity",
@@ -71,7 +71,7 @@ def test_seeded_episodes_are_reproducible():
     a = _rollout(QuadFailEnv(**kwargs), seed=7)
     b = _rollout(QuadFailEnv(**kwargs), seed=7)
     c = _rollout(QuadFailEnv(**kwargs), seed=8)
-    for x, y in zip(a, b):
+    for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(x, y)
     assert not np.array_equal(a[0], c[0])
     assert -0.2 <= a[0][6] <= 0.2
@@ -79,7 +79,7 @@ def test_seeded_episodes_are_reproducible():
 
 def _episode_return(env, policy, seconds):
     obs, info = env.reset(seed=0)
-    total, steps = 0.0, int(round(seconds / 0.01))
+    total, steps = 0.0, round(seconds / 0.01)
     for _ in range(steps):
         obs, reward, terminated, truncated, info = env.step(policy(obs, info))
         total += reward
@@ -174,7 +174,7 @@ def test_vector_env_equals_single_envs():
     np.testing.assert_allclose(obs, single, rtol=0, atol=1e-12)
     for actions in _actions(venv.vehicle, n, steps):
         obs, reward, terminated, truncated, info = venv.step(actions)
-        results = [env.step(a) for env, a in zip(envs, actions)]
+        results = [env.step(a) for env, a in zip(envs, actions, strict=True)]
         np.testing.assert_allclose(obs, [r[0] for r in results], rtol=0, atol=1e-12)
         np.testing.assert_allclose(reward, [r[1] for r in results], rtol=0, atol=1e-12)
         np.testing.assert_array_equal(terminated, [r[2] for r in results])
@@ -191,7 +191,7 @@ def test_vector_env_autoresets_an_ended_env_in_the_same_step():
     actions = hover.copy()
     actions[2] = 0.0  # env 2 drops 0.3 m to the ground; the others climb
     for _ in range(50):
-        obs, reward, terminated, truncated, info = venv.step(actions)
+        obs, reward, terminated, _truncated, info = venv.step(actions)
         if terminated.any():
             break
     np.testing.assert_array_equal(terminated, np.arange(n) == 2)
@@ -221,7 +221,7 @@ def test_vector_env_seeding_is_deterministic_and_truncation_autoresets():
     a, _, _ = run(5)
     b, _, _ = run(5)
     c, _, _ = run(6)
-    for x, y in zip(a, b):
+    for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(x, y)
     assert not np.array_equal(a[0], c[0])
     # 3 periods per episode: truncated at step 3, so step 4 is the second step of the next episode

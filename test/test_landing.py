@@ -7,15 +7,14 @@ import numpy as np
 import pytest
 
 from quadfail_controller.base import Observation
-from quadfail_controller.registry import make_controller
-from quadfail_core.target import Target
 from quadfail_controller.landing import Landing, LandingProfile
-from quadfail_core.scenario import plant_vehicle
-from quadfail_core.scenario import load_scenario
+from quadfail_controller.registry import make_controller
+from quadfail_core.scenario import load_scenario, plant_vehicle
+from quadfail_core.state import INDEX, PHI, THETA, ZN
+from quadfail_core.target import Target
+from quadfail_core.wire import observation_from_state, wire_time
 from quadfail_sim.noise import SensorNoise
 from quadfail_sim.simulator import GROUND, TUMBLED, BatchSimulator
-from quadfail_core.state import INDEX, PHI, THETA, ZN
-from quadfail_core.wire import observation_from_state, wire_time
 
 HOVER_M = 20.0  # the hover the landings start from (lower than the nominal 100 m, to keep the test short)
 MAX_TOUCHDOWN_MPS = 1.0

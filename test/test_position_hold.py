@@ -7,26 +7,20 @@ import numpy as np
 import pytest
 
 from quadfail_controller.base import Observation
-from quadfail_core.target import Target
 from quadfail_controller.ddpg import kernels as ddpg_kernels
 from quadfail_controller.ddpg.policy import DDPGController
 from quadfail_controller.dp import kernels
-from quadfail_core import kinematics
 from quadfail_controller.dp.policy import DPController
 from quadfail_controller.position_hold import NO_HOLD, PositionHold
-from quadfail_eval.runner import run_scenario
-from quadfail_core.scenario import load_scenario
+from quadfail_core import kinematics
 from quadfail_core.faults import RotorFault
-from quadfail_core.vehicle import load_vehicle
-from quadfail_sim.simulator import BatchSimulator
+from quadfail_core.scenario import load_scenario
 from quadfail_core.state import XN, YN, ZN
+from quadfail_core.target import Target
+from quadfail_eval.runner import run_scenario
+from quadfail_sim.simulator import BatchSimulator
 
 CONTROLLERS = {"dp": DPController, "ddpg": DDPGController}
-
-
-@pytest.fixture(scope="module")
-def vehicle():
-    return load_vehicle("hummingbird")
 
 
 def hover_after_loss(rotor: int, seconds: float = 120.0):
@@ -41,7 +35,7 @@ def test_holds_position_for_120_s_after_a_rotor_loss(vehicle, name, rotor):
     assert run.success and run.hover_time_s == 120.0
     assert run.hold_error_m is not None and run.hold_error_m <= 2.0
     lo, hi = run.altitude_band_m
-    assert 99.9 <= lo and hi <= 100.1
+    assert lo >= 99.9 and hi <= 100.1
 
 
 @pytest.mark.parametrize("name", ["dp", "ddpg"])

@@ -6,28 +6,23 @@ import numpy as np
 import pytest
 
 from quadfail_controller.base import Observation
-from quadfail_controller.registry import available_controllers, make_controller
-from quadfail_core.target import Target
 from quadfail_controller.baseline import BaselineController
+from quadfail_controller.registry import available_controllers, make_controller
 from quadfail_controller.relaxed_hover.design import design_attitude, discrete_closed_loop
 from quadfail_controller.relaxed_hover.equilibrium import EquilibriumError, solve_equilibrium
 from quadfail_controller.relaxed_hover.lqr import care, lqr_gain
 from quadfail_controller.relaxed_hover.model import RotationalModel
 from quadfail_controller.relaxed_hover.policy import RelaxedHoverController
-from quadfail_eval.runner import run_scenario
-from quadfail_core.scenario import load_scenario
 from quadfail_core.faults import RotorFault
 from quadfail_core.kinematics import rotation_body_to_ned
-from quadfail_sim.dynamics import derivative, pack_vehicle
-from quadfail_core.vehicle import load_vehicle
-from quadfail_sim.simulator import GROUND, BatchSimulator
+from quadfail_core.scenario import load_scenario
 from quadfail_core.state import XN, YN, ZN
+from quadfail_core.target import Target
+from quadfail_core.vehicle import load_vehicle
 from quadfail_core.wire import observation_from_state
-
-
-@pytest.fixture(scope="module")
-def vehicle():
-    return load_vehicle("hummingbird")
+from quadfail_eval.runner import run_scenario
+from quadfail_sim.dynamics import derivative, pack_vehicle
+from quadfail_sim.simulator import GROUND, BatchSimulator
 
 
 @pytest.fixture(scope="module")
@@ -75,7 +70,7 @@ def test_a_vehicle_too_heavy_for_three_rotors_has_no_relaxed_hover():
     x500 = load_vehicle("x500")
     with pytest.raises(EquilibriumError, match="above the motors"):
         solve_equilibrium(RotationalModel.from_vehicle(x500), 4, 0.5, x500.rotor_speed_max_radps)
-    with pytest.raises(EquilibriumError, match="x500: .* cannot fly it on three rotors"):
+    with pytest.raises(EquilibriumError, match=r"x500: .* cannot fly it on three rotors"):
         RelaxedHoverController(x500, Target())
 
 

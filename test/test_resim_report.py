@@ -1,4 +1,4 @@
-"""Re-simulation and reports from recorded bags (issue 4)."""
+"""Re-simulation and reports from recorded bags."""
 
 import numpy as np
 import pytest
@@ -71,7 +71,7 @@ def test_resim_with_another_controller_records_a_different_valid_bag(recorded, t
     z_new, z_old = read_states(out), read_states(recorded.bag)
     assert z_new[0] == z_old[0]  # same start
     assert 0 < len(z_new) <= len(z_old)  # it may reach the ground sooner
-    assert max(abs(a - b) for a, b in zip(z_new, z_old)) > 0.1  # a different flight
+    assert max(abs(a - b) for a, b in zip(z_new, z_old, strict=True)) > 0.1  # a different flight
     assert load_flight_record(out).controller == "test_hover_speed"
 
 
@@ -95,7 +95,7 @@ def test_report_compares_two_bags(recorded, tmp_path):
 
 
 def test_not_a_bag_is_refused(tmp_path):
-    with pytest.raises(NotABagError, match="no .mcap"):
+    with pytest.raises(NotABagError, match=r"no .mcap"):
         load_flight_record(tmp_path)
     fake = tmp_path / "x.mcap"
     fake.write_bytes(b"not an mcap file at all")

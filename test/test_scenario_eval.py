@@ -8,10 +8,10 @@ import pytest
 import yaml
 
 from quadfail_cli.main import main as quadfail
-from quadfail_eval.runner import run_scenario
-from quadfail_core.scenario import load_scenario, scenario_from_dict
 from quadfail_core.errors import ConfigError
 from quadfail_core.paths import scenarios_dir
+from quadfail_core.scenario import load_scenario, scenario_from_dict
+from quadfail_eval.runner import run_scenario
 
 SHIPPED = sorted(str(p.relative_to(scenarios_dir())) for p in scenarios_dir().rglob("*.yaml"))
 

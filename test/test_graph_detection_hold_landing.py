@@ -1,22 +1,22 @@
-"""Issue 7 across processes, in the ROS 2 graph: the fault detector in the controller node (and the
-same detector over the bag afterwards), no detection on a healthy noisy flight, position hold, and an
-emergency landing set while flying."""
+"""Detection, position hold and landing across processes, in the ROS 2 graph: the fault detector in the
+controller node (and the same detector over the bag afterwards), no detection on a healthy noisy flight,
+position hold, and an emergency landing set while flying."""
 
 import threading
 
 import numpy as np
 import pytest
 import yaml
+from graph_helpers import set_parameter_at
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
-from graph_helpers import set_parameter_at
 from quadfail_bag.detect import detect_recorded
 from quadfail_bag.resim import resim
+from quadfail_core.paths import scenarios_dir
 from quadfail_core.scenario import load_scenario
 from quadfail_ros import topics
 from quadfail_ros.bringup import fly, load_flight
-from quadfail_core.paths import scenarios_dir
 
 
 def shipped_for(tmp_path, shipped: str, **changes):

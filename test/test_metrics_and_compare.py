@@ -1,4 +1,4 @@
-"""Issue 7's evaluation plumbing: plant/model mismatch, landing and position-hold metrics, detection
+"""Evaluation beyond the paper: plant/model mismatch, landing and position-hold metrics, detection
 metrics, and `quadfail compare`."""
 
 import json
@@ -7,13 +7,12 @@ import numpy as np
 import pytest
 import yaml
 
-from quadfail_eval.compare import format_markdown, load_suite, run_suite
-from quadfail_eval.metrics import MetricsAccumulator
-from quadfail_core.scenario import controller_vehicle, plant_vehicle
-from quadfail_eval.runner import run_scenario
-from quadfail_core.scenario import load_scenario, scenario_from_dict
 from quadfail_core.errors import ConfigError
 from quadfail_core.paths import scenarios_dir
+from quadfail_core.scenario import controller_vehicle, load_scenario, plant_vehicle, scenario_from_dict
+from quadfail_eval.compare import format_markdown, load_suite, run_suite
+from quadfail_eval.metrics import MetricsAccumulator
+from quadfail_eval.runner import run_scenario
 from quadfail_sim.simulator import FLYING, GROUND
 
 
@@ -108,7 +107,8 @@ def test_compare_runs_a_suite_into_one_table(tmp_path):
     suite_file.write_text(yaml.safe_dump({
         "name": "mini", "description": "two controllers, two groups",
         "controllers": ["baseline", "dp"],
-        "groups": [{"name": "nominal", "scenarios": ["nominal"]}, {"name": "table3 ic1", "scenarios": ["table3/ic1_u_*"]}],
+        "groups": [{"name": "nominal", "scenarios": ["nominal"]},
+                   {"name": "table3 ic1", "scenarios": ["table3/ic1_u_*"]}],
     }))
     suite = load_suite(suite_file)
     assert suite.groups[1].scenarios == tuple(f"table3/ic1_u_rotor{k}" for k in range(1, 5))
@@ -124,7 +124,8 @@ def test_compare_runs_a_suite_into_one_table(tmp_path):
 
 def test_a_suite_with_an_unknown_controller_or_scenario_is_refused(tmp_path):
     bad = tmp_path / "bad.yaml"
-    bad.write_text(yaml.safe_dump({"controllers": ["dp", "pid9000"], "groups": [{"name": "n", "scenarios": ["nominal"]}]}))
+    bad.write_text(yaml.safe_dump({"controllers": ["dp", "pid9000"],
+                                   "groups": [{"name": "n", "scenarios": ["nominal"]}]}))
     with pytest.raises(ConfigError, match="pid9000"):
         load_suite(bad)
     bad.write_text(yaml.safe_dump({"controllers": ["dp"], "groups": [{"name": "n", "scenarios": ["nope/*"]}]}))
@@ -155,8 +156,8 @@ def test_compare_cli_writes_table_json_and_plot(tmp_path, capsys):
     from quadfail_cli.main import main as quadfail
 
     suite_file = tmp_path / "tiny.yaml"
-    suite_file.write_text(yaml.safe_dump({"name": "tiny", "controllers": ["dp", "relaxed-hover"],
-                                          "groups": [{"name": "detected", "scenarios": ["detection/total_loss_rotor4"]}]}))
+    groups = [{"name": "detected", "scenarios": ["detection/total_loss_rotor4"]}]
+    suite_file.write_text(yaml.safe_dump({"name": "tiny", "controllers": ["dp", "relaxed-hover"], "groups": groups}))
     assert quadfail(["compare", str(suite_file), "--duration", "8", "--out", str(tmp_path / "out")]) == 0
     printed = capsys.readouterr().out
     assert "| relaxed-hover | 100.0% |" in printed and "0.04 / 0.04" in printed  # detected at 5.04 s

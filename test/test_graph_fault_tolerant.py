@@ -1,16 +1,16 @@
-"""The fault-tolerant controllers in the ROS 2 graph, across processes, in lockstep (issues 5, 6)."""
+"""The fault-tolerant controllers in the ROS 2 graph, across processes, in lockstep."""
 
 import threading
 
 import numpy as np
 import pytest
 import yaml
-
 from graph_helpers import set_parameter_at
+
 from quadfail_bag.flight_record import load_flight_record
+from quadfail_core.paths import scenarios_dir
 from quadfail_core.scenario import load_scenario
 from quadfail_ros.bringup import fly, load_flight
-from quadfail_core.paths import scenarios_dir
 
 BAND_M = 2.0
 SETTLE_S = 10.0
