@@ -23,10 +23,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quadfail_core.errors import UserError
 from quadfail_core.state import N_STATES, PHI, THETA, ZN, P, Q, R, U, V, W, altitude
 from quadfail_core.target import Target
 
 Reward = Callable[[np.ndarray, np.ndarray, np.ndarray, Target], np.ndarray]
+
+
+class UnknownRewardError(UserError, KeyError):
+    """No reward of that name."""
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0])
 
 
 def _states(next_state) -> np.ndarray:
@@ -145,5 +153,5 @@ def get_reward(reward: str | Reward) -> Reward:
     if callable(reward):
         return reward
     if reward not in REWARDS:
-        raise KeyError(f"unknown reward {reward!r}; available: {', '.join(sorted(REWARDS))}")
+        raise UnknownRewardError(f"unknown reward {reward!r}; available: {', '.join(sorted(REWARDS))}")
     return REWARDS[reward]

@@ -85,3 +85,12 @@ def test_internal_error_exits_1_with_traceback(tmp_path):
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 1
     assert "Traceback" in proc.stderr and "KeyError: 'missing'" in proc.stderr
+
+
+def test_bad_model_files_are_one_line(tmp_path):
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a policy")
+    assert_one_line_error(run_cli("ddpg", "info", str(junk)), "ddpg info", str(junk))
+    table = tmp_path / "junk.npz"
+    table.write_bytes(b"not a table")
+    assert_one_line_error(run_cli("dp", "show", str(table)), "dp", "junk")

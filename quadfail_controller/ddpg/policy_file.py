@@ -32,13 +32,14 @@ from quadfail_controller.ddpg.kernels import (
     feature_normalisation,
 )
 from quadfail_controller.symmetry import CANONICAL_ROTOR
+from quadfail_core.errors import UserError
 from quadfail_core.vehicle import Vehicle
 
 FORMAT = "quadfail.ddpg_policy"
 FORMAT_VERSION = 1
 
 
-class PolicyFileError(ValueError):
+class PolicyFileError(UserError, ValueError):
     """A policy file is unreadable, corrupt, or does not fit the spec or the vehicle."""
 
 
