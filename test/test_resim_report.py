@@ -71,7 +71,7 @@ def test_resim_with_another_controller_records_a_different_valid_bag(recorded, t
     z_new, z_old = read_states(out), read_states(recorded.bag)
     assert z_new[0] == z_old[0]  # same start
     assert 0 < len(z_new) <= len(z_old)  # it may reach the ground sooner
-    assert max(abs(a - b) for a, b in zip(z_new, z_old, strict=True)) > 0.1  # a different flight
+    assert max(abs(a - b) for a, b in zip(z_new, z_old, strict=False)) > 0.1  # a different flight (it may be shorter)
     assert load_flight_record(out).controller == "test_hover_speed"
 
 
