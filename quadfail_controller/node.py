@@ -2,7 +2,11 @@
 
 The active controller is the parameter `controller`, a name from the registry; setting it while
 flying swaps controllers at the next control period (no period is skipped) and reports the switch
-on /diagnostics. Where the scenario tells the controller about faults (`use_rotor_health`), in
+on /diagnostics. Every controller is built and warmed up at start-up (`prepare_controllers`), so a
+swap never stalls the loop; one that is not prepared is built in a background thread while the
+active controller flies on, and the switch comes the period after it is ready (swap.py).
+
+Where the scenario tells the controller about faults (`use_rotor_health`), in
 lockstep each state is paired with the fault injector's health message of the same period (matched
 by order), exactly as `quadfail eval` pairs them; in real time the newest state is answered with the
 newest health. Where the scenario runs a fault detector instead (`detector`), the controller is never
@@ -28,9 +32,11 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
-from quadfail_controller.base import Observation
+from quadfail_controller.base import Controller, Observation
 from quadfail_controller.landing import Landing
 from quadfail_controller.registry import available_controllers, make_controller
+from quadfail_controller.swap import ControllerSwap
+from quadfail_core.errors import UserError
 from quadfail_core.scenario import controller_vehicle, load_scenario
 from quadfail_fault.detector import FaultDetector
 from quadfail_ros import convert, topics
@@ -52,6 +58,9 @@ PARAMS = (
           "use_rotor_health false", read_only=True),
     Param("wait_for_recorder", False, "answer the first state only once the recorder has matched every topic "
           "this node publishes (bring-up sets it when recording)", read_only=True),
+    Param("prepare_controllers", True, "build and warm up every registered controller at start-up, so that a "
+          "swap takes effect at the next period; false: build a swap's controller in the background",
+          read_only=True),
     Param("landing", False, "emergency landing: descend to the ground from the next period on. Settable while "
           "flying; false again holds the altitude reached"),
 )
@@ -77,10 +86,15 @@ class ControllerNode(Node):
         self.lockstep = value(self, "mode") == "lockstep"
         self.latest_health = np.ones(4)
         name = value(self, "controller") or sc.controller
-        self.active = self._build(name)
+        self.swap = ControllerSwap(self._build, self.target, self.period)
+        if value(self, "prepare_controllers"):
+            self.swap.prepare(available_controllers())
+            self.get_logger().info("prepared " + ", ".join(f"{n} ({s:.2f} s)" for n, s in self.swap.prepare_s.items()))
+        if name in self.swap.unavailable:
+            raise UserError(f"controller {name!r}: {self.swap.unavailable[name]}")
+        self.active = self.swap.get(name)
         if value(self, "controller") != name:
             self.set_parameters([rclpy.parameter.Parameter("controller", value=name)])
-        self.pending = None
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._apply)
 
@@ -103,10 +117,8 @@ class ControllerNode(Node):
         self.get_logger().info(f"controller '{self.active.name}' for {self.vehicle.name}, "
                                f"available: {', '.join(available_controllers())}")
 
-    def _build(self, name: str):
-        controller = make_controller(name, self.vehicle, self.target)
-        controller.reset(1)
-        return controller
+    def _build(self, name: str) -> Controller:
+        return make_controller(name, self.vehicle, self.target)
 
     def _on_landing(self, landing: bool) -> None:
         self.landing_requested = landing  # starts at the next period
@@ -119,12 +131,17 @@ class ControllerNode(Node):
             if p.name == "controller" and p.value not in available_controllers():
                 return SetParametersResult(successful=False, reason=(
                     f"unknown controller {p.value!r}; available: {', '.join(available_controllers())}"))
+            if p.name == "controller" and p.value in self.swap.unavailable:
+                return SetParametersResult(successful=False, reason=(
+                    f"controller {p.value!r} cannot fly this vehicle: {self.swap.unavailable[p.value]}"))
         return SetParametersResult(successful=True)
 
     def _apply(self, params) -> None:
         for p in params:
             if p.name == "controller":  # the last set wins; setting the active name cancels a pending swap
-                self.pending = None if p.value == self.active.name else self._build(p.value)
+                event = self.swap.request(p.value, active=self.active.name)
+                if event is not None:
+                    self._diagnose(convert.OK, event.message, None, {"to": p.value})
             elif p.name == "landing":
                 self._on_landing(p.value)
 
@@ -161,10 +178,7 @@ class ControllerNode(Node):
                 health = None
             else:
                 health = (self.healths.popleft() if self.lockstep else self.latest_health)[None]
-            if self.pending is not None:
-                previous, self.active, self.pending = self.active.name, self.pending, None
-                self._diagnose(convert.OK, f"switched controller {previous} -> {self.active.name} at {time_s:.3f} s",
-                               time_s, {"from": previous, "to": self.active.name})
+            self._take_swap(time_s)
             obs = Observation(time_s=time_s, state=state[None], rotor_health=health)
             if self.detector is not None:
                 self._detect(obs)
@@ -173,6 +187,17 @@ class ControllerNode(Node):
             self.cmd_pub.publish(convert.rotor_array_msg(cmd[0], "rotor_speed_radps"))
             self.last_cmd = cmd
             self.answered += 1
+
+    def _take_swap(self, time_s: float) -> None:
+        """Switch to a swap's controller at this period if it is ready (the outgoing one answered until now)."""
+        ready, failed = self.swap.take(self.target)
+        if failed is not None:
+            self._diagnose(convert.ERROR, f"{failed}; {self.active.name} flies on", time_s, {})
+            self.set_parameters([rclpy.parameter.Parameter("controller", value=self.active.name)])
+        if ready is not None:
+            previous, self.active = self.active.name, ready
+            self._diagnose(convert.OK, f"switched controller {previous} -> {self.active.name} at {time_s:.3f} s",
+                           time_s, {"from": previous, "to": self.active.name})
 
     def _detect(self, obs: Observation) -> None:
         """Estimate rotor health from this state and the command the plant held since the last one."""

@@ -65,7 +65,7 @@ class DDPGController(FaultTolerantController):
 
     def act(self, obs: Observation, period_s: float) -> np.ndarray:
         if abs(period_s - self.policy.control_period_s) > 1e-9:
-            raise ValueError(f"the DDPG policy was trained for a {self.policy.control_period_s} s control period, "
+            raise PolicyFileError(f"the DDPG policy was trained for a {self.policy.control_period_s} s control period, "
                              f"not {period_s} s")
         return super().act(obs, period_s)
 
