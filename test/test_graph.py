@@ -218,8 +218,8 @@ class TestLiveFlight:
         assert len(states) - len(commands) in (0, 1)
         k = round(switch.stamp / T)
         assert abs(states[k][0] - switch.stamp) < 1e-9
-        assert all(c != (hold,) * 4 for c, _ in commands[:k]), "hold_speed's command before the switch"
-        assert all(c == (hold,) * 4 for c, _ in commands[k:k + 25]), "not hold_speed's command from the switch on"
+        assert all(c != (hold,) * 4 for c, *_ in commands[:k]), "hold_speed's command before the switch"
+        assert all(c == (hold,) * 4 for c, *_ in commands[k:k + 25]), "not hold_speed's command from the switch on"
         # ... and shows in the plant: the rotors spin up to the held speed.
         speeds = [v for t, v, _, _ in list(mon.rec.rotor_states) if t >= switch.stamp + 0.25]
         np.testing.assert_allclose(speeds[-1], hold, atol=0.5)
@@ -234,7 +234,7 @@ class TestLiveFlight:
         mon.wait_sim_time(switch_back.stamp + 0.1, 10)
         k2 = round(switch_back.stamp / T)
         commands = list(mon.rec.commands)
-        assert all(c == (hold,) * 4 for c, _ in commands[k:k2]) and commands[k2][0] != (hold,) * 4
+        assert all(c == (hold,) * 4 for c, *_ in commands[k:k2]) and commands[k2][0] != (hold,) * 4
 
     def test_swap_there_and_back_in_one_request_leaves_the_named_controller_active(self, live):
         """/set_parameters applies [hold_speed, baseline] one after the other, before the next period:
@@ -281,7 +281,7 @@ class TestLiveFlight:
         assert not mon.diags("switched", since=since)
         assert not [e for e in mon.rec.parameter_events if e[2] >= since], \
             "a refused parameter was published as changed"
-        health = [h for h, _ in list(mon.rec.health)][-10:]
+        health = [h for h, _, _ in list(mon.rec.health)][-10:]
         assert all(h == (1.0,) * 4 for h in health)
 
     def test_fault_injected_while_flying_takes_effect_on_the_next_period_and_clears(self, live):
