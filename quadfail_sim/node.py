@@ -115,6 +115,8 @@ class SimNode(Node):
         self.bad_health = 0
         self.late_commands = 0
         self.stale_commands = 0
+        self.zero_stamped = 0  # lockstep: commands stamped 0 received, and how often state 0 went out
+        self.state0_sent = 0
         self.resent = 0
         self.last_command_stamp = 0.0  # real time: the newest stamp applied
         self.state_msg: Odometry | None = None  # the state of this period as sent (re-sent as is)
@@ -173,9 +175,14 @@ class SimNode(Node):
         stamp = stamp_or_none or 0.0
         stamped = stamp != 0.0  # stamp 0: a sender that leaves it empty, paired in arrival order
         if self.lockstep:
+            if self.running and not stamped:
+                self.zero_stamped += 1
             if not self.running or self.ended or self.command_arrived or (
-                    stamped and round(stamp / self.period) != self.step_index):
-                self.stale_commands += 1  # for another period (or a re-sent answer): never applied
+                    round(stamp / self.period) != self.step_index if stamped else
+                    self.step_index > 0 and self.zero_stamped <= self.state0_sent):
+                # For another period, or a second answer. Stamp 0 after period 0: the first ones are the
+                # answers to the copies of state 0 the sim sent (at most one each), the rest arrival order.
+                self.stale_commands += 1
                 return
         elif stamped and stamp < self.last_command_stamp:
             self.stale_commands += 1  # older than the one applied
@@ -231,6 +238,7 @@ class SimNode(Node):
         self.resent += 1
         if not self.command_arrived and self.state_msg is not None:
             self.state_pub.publish(self.state_msg)
+            self.state0_sent += self.step_index == 0
         self.clock_pub.publish(convert.clock_msg(self._time()))
 
     def _check_lockstep_timeout(self) -> None:
@@ -317,6 +325,7 @@ class SimNode(Node):
         measured = self.noise.apply(self.sim.state)[0]
         self.state_msg = convert.odometry_from_state(measured, self._time())
         self.state_pub.publish(self.state_msg)
+        self.state0_sent += self.step_index == 0
         self.state_sent_at = time.monotonic()
 
     def _publish_monitors(self) -> None:

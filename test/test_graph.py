@@ -348,9 +348,12 @@ class TestLiveFlight:
         assert live.nodes["sim"].wait(15) in (0, 130, -2)
         stale = wait_for(lambda: mon.diags("stale state", name_prefix="controller", since=since), 5,
                          "a stale-state report")
-        # Every state of the flight was answered, exactly once.
+        # Every state of the flight was answered, exactly once, by the command of its stamp (the last state
+        # or its answer may have been in flight when the sim stopped).
         time.sleep(0.2)
-        assert len(mon.rec.commands) == len(mon.rec.states)
+        states, answered = [t for t, *_ in mon.rec.states], [stamp for *_, stamp in mon.rec.commands]
+        assert answered[:len(states)] == states[:len(answered)] and abs(len(answered) - len(states)) <= 1, (
+            len(states), len(answered))
         assert live.nodes["controller"].running()
         assert stale[0].level == 2, f"stale state reported at level {stale[0].level}, the failsafe is ERROR (2)"
 
@@ -543,3 +546,34 @@ def test_quadfail_fly_fails_in_words_on_an_unknown_controller(tmp_path):
     assert run.returncode != 0, output
     assert "unknown controller 'nonexistent'" in output, output
     assert time.monotonic() - started < 60
+
+
+def test_lockstep_pairs_commands_by_stamp(tmp_path, procs, monitor):
+    """Lockstep, the test as the controller: a command stamped for an older period is dropped and counted;
+    a late second answer to state 0 (stamp 0, after the sim re-sent state 0 while it waited) is not taken
+    for period 1's; the command applied in period k is the one stamped k T."""
+    scenario = write(tmp_path / "pair.yaml", HOVER.format(name="graph_pair", duration=600))
+    trajectory = tmp_path / "pair.npz"
+    sim = Proc("sim", "quadfail_sim.node", {
+        "scenario": str(scenario), "duration_s": 3 * T, "wait_for_health": False, "wait_for_subscribers": 1,
+        "command_timeout_s": 600.0, "exit_on_end": True, "trajectory_out": str(trajectory)}, tmp_path / "sim.log")
+    procs.append(sim.start())
+
+    def matched():  # else a command is lost: the sim's command subscription is volatile
+        infos = monitor.node.get_subscriptions_info_by_topic("/quadfail/rotor_cmd")
+        return any(i.node_name == "sim" for i in infos) and monitor.cmd_pub.get_subscription_count() >= len(infos)
+    wait_for(matched, 60, "the test's command publisher to match the sim")
+    wait_for(lambda: monitor.rec.states, 60, "state 0")
+    time.sleep(1.2)  # the sim re-sends state 0 meanwhile (every 0.5 s)
+    monitor.publish_command([400.0] * 4, 0.0)
+    monitor.publish_command([401.0] * 4, 0.0)  # a second answer to state 0: arrives in period 1
+    monitor.wait_sim_time(T, 30)
+    monitor.publish_command([403.0] * 4, T)
+    monitor.wait_sim_time(2 * T, 30)
+    monitor.publish_command([405.0] * 4, T)  # stamped for period 1, the sim is in period 2
+    monitor.publish_command([404.0] * 4, 2 * T)
+    assert sim.wait(30) == 0, sim.output()
+    data = np.load(trajectory)
+    counts = json.loads(str(data["counts"]))
+    np.testing.assert_array_equal(data["rotor_speed_cmd"][:3], [[400.0] * 4, [403.0] * 4, [404.0] * 4])
+    assert counts["accepted"] == 3 and counts["stale_commands"] == 2 and counts["resent"] >= 2, counts

@@ -14,6 +14,7 @@ import signal
 import sys
 import threading
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -119,7 +120,7 @@ def procs():
 def start_flight(tmp: Path, procs: list, monitor: Monitor, mode: str, duration: float, **sim) -> dict:
     scenario = tmp / "own.yaml"
     scenario.write_text(HOVER.format(name=mode, duration=duration or 600.0))
-    out = {"trajectory": tmp / "trajectory.npz"}
+    out: dict[str, Any] = {"trajectory": tmp / "trajectory.npz"}
     own = OwnProc("own_controller", "", {"climb_m": CLIMB_M}, tmp / "own_controller.log")
     procs.append(own.start())
     monitor.wait_subscribed("/quadfail/state", "own_controller")
@@ -189,7 +190,7 @@ def test_own_controller_flies_the_sim_in_lockstep(tmp_path, procs, monitor):
 def test_own_controller_flies_the_sim_in_real_time_and_bad_commands_are_counted(tmp_path, procs, monitor):
     """Real time: the example keeps the plant flying and climbing; a late default-QoS subscriber gets the
     present first; a foreign sender's wrong-length and NaN commands are rejected and counted."""
-    start_flight(tmp_path, procs, monitor, "realtime", 0.0, command_timeout_s=5.0)
+    own = start_flight(tmp_path, procs, monitor, "realtime", 0.0, command_timeout_s=5.0)["own"]
     monitor.wait_sim_time(1.0, 120)
 
     joined_at = monitor.last_state_time()
@@ -218,5 +219,5 @@ def test_own_controller_flies_the_sim_in_real_time_and_bad_commands_are_counted(
     assert min(altitude) > 100.0 + 0.5 * CLIMB_M, f"the example's climb did not show: {min(altitude):.2f} m"
     last = counts_of(monitor.diags(name_prefix="sim")[-1])
     assert last["accepted"] > 500 and last["failsafe_entries"] == 0, last
-    codes = stop_procs(procs)
-    assert codes.get("own_controller") == 0, logs(procs)
+    own.signal(signal.SIGINT)  # once: a second Ctrl-C during shutdown is Python's KeyboardInterrupt
+    assert own.wait(30) == 0, logs(procs)
