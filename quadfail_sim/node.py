@@ -4,8 +4,9 @@ Lockstep (default): after publishing the state for period k the sim waits for th
 answers it (and, with `wait_for_health`, the fault injector's rotor health for period k), then
 advances one control period. Answers are paired by stamp: a command stamped t_k answers the state of
 period k, a health message stamped t_k holds for period k; a command stamped 0 (a simple sender that
-leaves the stamp empty) answers the period in arrival order. A command stamped for another period is
-dropped and counted (`stale_commands`), never applied. While it waits, the sim re-sends the same state
+leaves the stamp empty) answers the period in arrival order (after period 0, as many stamp-0 commands
+as copies of state 0 went out are late answers to those copies, and dropped). A command stamped for
+another period is dropped and counted (`stale_commands`), never applied. While it waits, the sim re-sends the same state
 (no command yet) and the same /clock (answered by the fault injector with this period's health, which
 the sim or the controller may lack) every RESEND_S of wall time, so that a first message lost to late
 DDS matching (volatile QoS: quadfail_ros/topics.py) is asked for again; the answers are idempotent by
