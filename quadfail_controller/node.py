@@ -169,13 +169,14 @@ class ControllerNode(Node):
     def _on_health(self, msg: JointState) -> None:
         data, stamp, names_reason = convert.rotor_values(msg, "effort")
         health, _ = convert.check_rotor_array(data, limit=1.0)
+        period = self._period(stamp or 0.0)
+        if self.lockstep and (period <= self.answered_period or period in self.healths):
+            return  # a copy (re-sent for a repeated /clock): changes nothing
         # A malformed health message still stands for its period; the controller keeps the last good one.
         if health is not None and names_reason is None:
             self.latest_health = health
         if self.lockstep:
-            period = self._period(stamp or 0.0)
-            if period > self.answered_period and period not in self.healths:  # copies change nothing
-                self.healths[period] = self.latest_health
+            self.healths[period] = self.latest_health
             self._answer()
 
     def _on_recorder_matched(self, unmatched: list[str]) -> None:
