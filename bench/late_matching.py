@@ -21,6 +21,7 @@ import os
 import subprocess
 import sys
 import time
+from typing import Any
 
 CASES = {  # writer durability, writer waits for a match, reader durability, reader delay [s], samples
     "tl-late": ("tl", False, "vol", 3.0, 50),
@@ -62,7 +63,11 @@ def reader(topic: str, durability: str, seconds: float) -> None:
     rclpy.init()
     node = rclpy.create_node("late_matching_reader")
     got: list[int] = []
-    node.create_subscription(Int64, topic, lambda m: got.append(m.data), qos(durability))
+
+    def on_message(msg: Any) -> None:
+        got.append(msg.data)
+
+    node.create_subscription(Int64, topic, on_message, qos(durability))
     end = time.monotonic() + seconds
     while time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.05)
