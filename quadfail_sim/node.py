@@ -71,7 +71,7 @@ PARAMS = (
 )
 DIAGNOSTIC_PERIOD_S = 1.0  # sim time between routine /diagnostics
 START_WAIT_S = 30.0
-ACK_WAIT_S = 2.0
+ACK_WAIT_S = 10.0  # at the end, wall-clock seconds (in all) for subscribers to acknowledge what they lack
 RESEND_S = 0.5  # lockstep: wall-clock seconds without an answer before the state / clock of the period is re-sent
 
 
@@ -382,9 +382,12 @@ class SimNode(Node):
                      command_latency_s=np.asarray(self.latencies))
         self.get_logger().info(f"run ended: {runs[0].outcome}")
         if value(self, "exit_on_end"):
-            # Reliable delivery of the last messages needs the writers alive until subscribers have them.
+            # Reliable delivery of the last messages needs the writers alive until subscribers have them: a
+            # recorder that lags the loop (a loaded machine) still has its backlog in the writers' history.
+            # The wait ends as soon as all is acknowledged.
+            deadline = time.monotonic() + ACK_WAIT_S
             for pub in (self.diag_pub, self.clock_pub, self.rotor_pub, self.state_pub):
-                pub.wait_for_all_acked(Duration(seconds=ACK_WAIT_S))
+                pub.wait_for_all_acked(Duration(seconds=max(0.0, deadline - time.monotonic())))
             self.finished = True
 
     def _status_counts(self) -> dict:

@@ -326,9 +326,9 @@ def test_a_stalled_recorder_loses_nothing(tmp_path, listener):
             time.sleep(0.02)
         recorder = nodes[0].process
         recorder.send_signal(signal.SIGSTOP)  # as a loaded machine may deschedule it
-        try:  # while the loop runs 300 control periods on
+        try:  # while the loop runs 300 control periods on (or to its end: a lagging recorder may see 30 kB late)
             ticks = len(listener.received[CLOCK_TOPIC])
-            while len(listener.received[CLOCK_TOPIC]) < ticks + 300:
+            while len(listener.received[CLOCK_TOPIC]) < min(ticks + 300, STEPS + 1):
                 assert time.monotonic() < deadline + 60, "the loop stopped while the recorder was stopped"
                 time.sleep(0.01)
         finally:
