@@ -34,7 +34,7 @@ from std_msgs.msg import Float64MultiArray
 
 from quadfail_controller.base import Controller, Observation
 from quadfail_controller.landing import Landing
-from quadfail_controller.registry import available_controllers, make_controller
+from quadfail_controller.registry import UnknownControllerError, available_controllers, check_known, make_controller
 from quadfail_controller.swap import ControllerSwap
 from quadfail_core.errors import UserError
 from quadfail_core.scenario import controller_vehicle, load_scenario
@@ -128,9 +128,11 @@ class ControllerNode(Node):
     # --- parameters ---------------------------------------------------------------------------
     def _validate(self, params) -> SetParametersResult:
         for p in params:
-            if p.name == "controller" and p.value not in available_controllers():
-                return SetParametersResult(successful=False, reason=(
-                    f"unknown controller {p.value!r}; available: {', '.join(available_controllers())}"))
+            if p.name == "controller":
+                try:
+                    check_known(p.value)
+                except UnknownControllerError as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
             if p.name == "controller" and p.value in self.swap.unavailable:
                 return SetParametersResult(successful=False, reason=(
                     f"controller {p.value!r} cannot fly this vehicle: {self.swap.unavailable[p.value]}"))

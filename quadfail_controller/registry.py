@@ -51,11 +51,16 @@ def available_controllers() -> list[str]:
     return sorted({*BUILTIN, *_ADDED})
 
 
+def check_known(name: str) -> None:
+    """UnknownControllerError, naming the ones there are, unless `name` is a controller (imports nothing)."""
+    if name not in BUILTIN and name not in _ADDED:
+        raise UnknownControllerError(f"unknown controller {name!r}; available: {', '.join(available_controllers())}")
+
+
 def controller_class(name: str) -> ControllerFactory:
+    check_known(name)
     if name in _ADDED:
         return _ADDED[name]
-    if name not in BUILTIN:
-        raise UnknownControllerError(f"unknown controller {name!r}; available: {', '.join(available_controllers())}")
     module, attribute = BUILTIN[name].split(":")
     factory: ControllerFactory = getattr(importlib.import_module(module), attribute)
     return factory

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from quadfail_controller.registry import check_known
 from quadfail_core.scenario import Scenario, load_scenario, resolve_scenario_path
 
 STOP_TIMEOUT_S = 10.0
@@ -93,21 +94,13 @@ def default_run_dir(scenario: Scenario) -> Path:
     return Path("bags") / f"{scenario.name}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
 
 
-def check_controller(scenario: Scenario, controller: str | None) -> None:
-    from quadfail_controller.registry import UnknownControllerError, available_controllers
-
-    if (controller or scenario.controller) not in available_controllers():
-        raise UnknownControllerError(f"unknown controller {controller or scenario.controller!r}; available: "
-                                     f"{', '.join(available_controllers())}")
-
-
 def launch_nodes(scenario_name: str, controller: str | None = None, realtime: bool = False, record: bool = True,
                  run_dir: Path | None = None) -> list[NodeProcess]:
     """The nodes `ros2 launch quadfail quadfail.launch.py` starts: `quadfail fly`'s, recorded unless told not
     to, into run_dir (default bags/<scenario>-<time>/: bag/ and trajectory.npz). The sim is last."""
     scenario_path = str(resolve_scenario_path(scenario_name).resolve())
     sc = load_scenario(scenario_path)
-    check_controller(sc, controller)
+    check_known(controller or sc.controller)
     run_dir = Path(run_dir) if run_dir else default_run_dir(sc)
     return graph_nodes(scenario_path, controller, realtime, run_dir / "trajectory.npz",
                        bag=run_dir / "bag" if record else None)
@@ -127,7 +120,7 @@ def fly(scenario_name: str, controller: str | None = None, realtime: bool = Fals
         timeout_s: float | None = None, extra: dict | None = None, echo=print, record: bool = True) -> FlightResult:
     scenario_path = str(resolve_scenario_path(scenario_name).resolve())
     sc = load_scenario(scenario_path)
-    check_controller(sc, controller)
+    check_known(controller or sc.controller)
     if run_dir is None:
         run_dir = default_run_dir(sc)
     run_dir.mkdir(parents=True, exist_ok=True)
