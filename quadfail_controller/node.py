@@ -151,6 +151,9 @@ class ControllerNode(Node):
         for p in params:
             if p.name == "controller":  # the last set wins; setting the active name cancels a pending swap
                 event = self.swap.request(p.value, active=self.active.name)
+                if self.swap.pending is not None:  # when it was asked, beside when it took effect ("switched")
+                    self.get_logger().info(f"swap {self.active.name} -> {p.value} asked after the period of "
+                                           f"{self.answered_period * self.period:.3f} s")
                 if event is not None:
                     self._diagnose(convert.OK, event.message, None, {"to": p.value})
             elif p.name == "landing":

@@ -137,6 +137,7 @@ class SimNode(Node):
         self.health = np.ones(4)
         self.bad_health = 0
         self.late_commands = 0
+        self.late_period_time_s: list[float] = []  # real time: the periods whose command missed its tick
         self.stale_commands = 0
         self.zero_stamped = 0  # lockstep: commands stamped 0 received, and how often state 0 went out
         self.state0_sent = 0
@@ -327,6 +328,7 @@ class SimNode(Node):
                                f"failsafe '{self.commands.failsafe}'")
         if not self.command_arrived:
             self.late_commands += 1
+            self.late_period_time_s.append(self._time())
         if self.monitors_due:
             self._publish_monitors()
         self._advance()
@@ -459,7 +461,8 @@ class SimNode(Node):
             # allow_pickle is numpy's default, named so that mypy knows the ** arrays cannot fill it
             np.savez(path, allow_pickle=True, **{k: np.asarray(v) for k, v in self.trajectory.items()},
                      metrics=json.dumps(runs[0].to_dict()), counts=json.dumps(self._status_counts()),
-                     command_latency_s=np.asarray(self.latencies))
+                     command_latency_s=np.asarray(self.latencies),
+                     late_period_time_s=np.asarray(self.late_period_time_s))
         self.get_logger().info(f"run ended: {runs[0].outcome}")
         if value(self, "exit_on_end"):
             # Reliable delivery of the last messages needs the writers alive until subscribers have them: a
