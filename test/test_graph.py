@@ -30,6 +30,7 @@ from graph_helpers import Monitor, Proc, counts_of, finite_states, hold_speed_mo
 from quadfail_core.delay import DelaySpec
 from quadfail_core.plant_params import PlantModel
 from quadfail_core.scenario import load_scenario, plant_vehicle
+from quadfail_core.wind import WindSpec
 from quadfail_eval.runner import run_scenario
 from quadfail_ros.bringup import fly, graph_nodes
 
@@ -163,6 +164,25 @@ def test_lockstep_flight_with_delays_and_a_sensor_profile_matches_eval(tmp_path)
     data = assert_matches_eval(flight, reference, run=0)
     undelayed = run_scenario(scenario.with_overrides(delay=DelaySpec()), trace_runs=1).trace.state[:, 0]
     assert np.abs(undelayed - data["state"]).max() > 1e-6
+
+def test_lockstep_flight_in_wind_turbulence_and_a_gust_matches_eval(tmp_path):
+    # The sim node flies run k's turbulence (drawn from the scenario's seed and k) and the gust as eval does.
+    path = write(tmp_path / "graph_wind.yaml",
+                 "name: graph_wind\nvehicle: hummingbird\ncontroller: dp\ncontroller_knows_fault: true\n"
+                 "duration_s: 8\ncontrol_rate_hz: 100\nruns: 2\nseed: 21\ninitial_state: {Zn: -100.0}\n"
+                 "faults:\n  - {rotor: 4, time_s: 1.0, effectiveness: 0.0}\n"
+                 "wind: {velocity_mps: [4.0, -2.0, 0.0], turbulence: moderate, "
+                 "gusts: [{start_s: 3.0, duration_s: 1.5, amplitude_mps: [2.0, 1.0, -0.5]}]}\n")
+    scenario = load_scenario(path)
+    flight = fly(str(path), run_dir=tmp_path / "run", echo=lambda *_: None, record=False,
+                 extra={"sim": {"run": 1, **PATIENT}})
+    reference = run_scenario(scenario, trace_runs=2)
+    data = assert_matches_eval(flight, reference, run=1)
+    # The comparison means something: run 0's turbulence, and still air, fly otherwise.
+    assert np.abs(reference.trace.state[:, 0] - data["state"]).max() > 1e-6
+    still = run_scenario(scenario.with_overrides(wind=WindSpec()), trace_runs=2).trace.state[:, 1]
+    assert np.abs(still - data["state"]).max() > 1e-3
+
 
 # --- a real-time flight, changed through the parameter services --------------------------------
 # One flight for the tests of TestLiveFlight, which run in file order; the last one stops the sim.
