@@ -37,6 +37,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from quadfail_controller.base import Controller, Observation
+from quadfail_controller.delay_compensation import compensated
 from quadfail_controller.landing import Landing
 from quadfail_controller.registry import UnknownControllerError, available_controllers, check_known, make_controller
 from quadfail_controller.swap import ControllerSwap
@@ -80,6 +81,7 @@ class ControllerNode(Node):
         self.vehicle = controller_vehicle(sc)
         self.target = sc.target  # in force now: the scenario's, or where a landing has got to
         self.landing_at_s = sc.landing_at_s
+        self.delay = sc.delay  # with `compensate`, each controller predicts over it
         self.landing: Landing | None = None
         self.landing_requested = False
         self.period = value(self, "control_period_s") or sc.control_period_s
@@ -127,7 +129,7 @@ class ControllerNode(Node):
                                f"available: {', '.join(available_controllers())}")
 
     def _build(self, name: str) -> Controller:
-        return make_controller(name, self.vehicle, self.target)
+        return compensated(make_controller(name, self.vehicle, self.target), self.delay)
 
     def _on_landing(self, landing: bool) -> None:
         self.landing_requested = landing  # starts at the next period

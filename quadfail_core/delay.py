@@ -3,7 +3,9 @@
 At period k the controller sees the measured state of period k - state_periods, and the plant applies
 the command computed at period k - command_periods (before that: the first measurement, and the
 plant's initial rotor speeds). `jitter_s` is wall-clock only: the real-time sim node publishes each
-state a uniform [0, jitter_s] late. Eval and lockstep are deterministic and ignore it.
+state a uniform [0, jitter_s] late. Eval and lockstep are deterministic and ignore it. `compensate`:
+the controller knows both delays and predicts the state its command will meet
+(`quadfail_controller/delay_compensation.py`).
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from typing import Any
 
 from quadfail_core.errors import ConfigError
 
-_DELAY_KEYS = ("state_periods", "command_periods", "jitter_s")
+_DELAY_KEYS = ("state_periods", "command_periods", "jitter_s", "compensate")
 
 
 @dataclass(frozen=True)
@@ -22,6 +24,7 @@ class DelaySpec:
     state_periods: int = 0
     command_periods: int = 0
     jitter_s: float = 0.0
+    compensate: bool = False  # the controller predicts over state_periods + command_periods
 
     @property
     def none(self) -> bool:
@@ -48,4 +51,7 @@ def delay_from_value(source: str, value: Any, control_period_s: float, where: st
         # Below one period: a state published later than the next tick would overtake its successor.
         raise ConfigError(f"{source}: field '{where}.jitter_s' must be a number in [0, {control_period_s:g}) s "
                           f"(less than the control period), got {jitter!r}")
-    return DelaySpec(periods["state_periods"], periods["command_periods"], float(jitter))
+    compensate = value.get("compensate", False)
+    if not isinstance(compensate, bool):
+        raise ConfigError(f"{source}: field '{where}.compensate' must be true or false, got {compensate!r}")
+    return DelaySpec(periods["state_periods"], periods["command_periods"], float(jitter), compensate)

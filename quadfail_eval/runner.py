@@ -7,7 +7,8 @@ health reaches the controller as the scenario says: told (the schedule's), estim
 detector from the states and the commands it sent, or not at all. From `landing_at_s` on the target
 descends (emergency landing). With `delay:` the controller at period k sees the measured state of
 period k - d_s (the first measurement until then) and the plant applies the command of period k - d_c
-(its initial rotor speeds until then); the trace records the applied command. The plant may differ
+(its initial rotor speeds until then); the trace records the applied command; with `delay.compensate`
+the controller predicts the state over both delays (`quadfail_controller/delay_compensation.py`). The plant may differ
 from the controller's model (`plant:`), and per run (`uncertainty:`): each run then flies its own
 plant, the same one it flies alone.
 """
@@ -21,6 +22,7 @@ import numpy as np
 from tqdm import tqdm
 
 from quadfail_controller.base import Controller, Observation
+from quadfail_controller.delay_compensation import compensated
 from quadfail_controller.landing import Landing
 from quadfail_controller.registry import make_controller
 from quadfail_core.scenario import Scenario, controller_vehicle, plant_vehicle, plant_vehicles
@@ -83,6 +85,7 @@ def run_scenario(scenario: Scenario, controller: Controller | str | None = None,
     plants = plant_vehicles(scenario, first_run)
     if controller is None or isinstance(controller, str):
         controller = make_controller(controller or scenario.controller, model, scenario.target)
+    controller = compensated(controller, scenario.delay)
     n, period, steps = scenario.runs, scenario.control_period_s, scenario.control_steps
     detector = make_detector(scenario, model, n)
     landing = None
@@ -117,7 +120,7 @@ def run_scenario(scenario: Scenario, controller: Controller | str | None = None,
         health = schedule.health_at(time_s) if health_of_period is None else health_of_period(k)
         switch = switch_at_period(k) if switch_at_period is not None else None
         if switch is not None and switch != controller.name:
-            controller = make_controller(switch, model, scenario.target)
+            controller = compensated(make_controller(switch, model, scenario.target), scenario.delay)
             controller.reset(n)
         sim.set_effectiveness(np.tile(health, (n, 1)))
         measured = state_delay.push(noise.apply(sim.state))  # drawn at its own period, seen d_s later

@@ -1,6 +1,8 @@
 """Scenario `delay:` and `sensors:` (issue 12 item 3): delays shift what the controller sees and what the plant
 applies by exactly d periods, no delay is the old path, a profile's std follows from its datasheet numbers,
-bad values are refused naming the field, and DP still holds rotor 4's loss with a 10 ms delay."""
+bad values are refused naming the field, and DP still holds rotor 4's loss with a 10 ms delay. Delay compensation
+predicts exactly the state the command meets where the model is the plant, and holds DP through a 40 ms round trip
+that loses it otherwise."""
 
 from __future__ import annotations
 
@@ -10,8 +12,9 @@ import numpy as np
 import pytest
 
 from quadfail_controller.base import Controller, Observation
+from quadfail_core.delay import DelaySpec
 from quadfail_core.errors import ConfigError
-from quadfail_core.scenario import scenario_from_dict
+from quadfail_core.scenario import controller_vehicle, load_scenario, scenario_from_dict
 from quadfail_core.sensors import PROFILES, noise_std
 from quadfail_core.state import INDEX
 from quadfail_core.wire import observation_from_state
@@ -107,6 +110,7 @@ def test_profile_std_is_what_its_datasheet_numbers_give():
     ({"delay": {"jitter_s": 0.01}}, "delay.jitter_s"),  # a whole period at 100 Hz
     ({"delay": {"state_s": 0.01}}, "delay.state_s"),
     ({"delay": 1}, "delay"),
+    ({"delay": {"state_periods": 1, "compensate": "yes"}}, "delay.compensate"),
     ({"sensors": "pixhawk"}, "sensors"),
     ({"sensors": {"profile": "nope"}}, "sensors.profile"),
     ({"sensors": {"horizontal_cep_m": 1.0}}, "sensors.profile"),
@@ -127,3 +131,37 @@ def test_dp_holds_rotor_4_loss_with_a_10_ms_state_and_command_delay_and_consumer
         "runs": 2, "seed": 3, "delay": {"state_periods": 1, "command_periods": 1}, "sensors": "consumer_rtk"})
     runs = run_scenario(sc, trace_runs=0).runs
     assert all(r.success for r in runs), [r.to_dict() for r in runs]
+
+
+@pytest.mark.parametrize(("state_periods", "command_periods"), [(2, 1), (1, 0), (0, 2)])
+def test_compensation_shows_the_law_the_state_its_command_will_meet(state_periods, command_periods):
+    # The plant is the controller's model (no uncertainty, still air, no noise), the commands vary every period
+    # and a rotor loses 70 % at 0.05 s (period 5), told: the prediction over d_s + d_c periods is the plant's
+    # state at k + d_c, across the fault too, where the fault is in the past or the present.
+    sc = scenario_from_dict(hover_dict(faults=[{"rotor": 2, "time_s": 0.05, "effectiveness": 0.3}],
+                                       controller_knows_fault=True,
+                                       delay={"state_periods": state_periods, "command_periods": command_periods,
+                                              "compensate": True}))
+    law = Recorder(controller_vehicle(sc), sc.target)
+    result = run_scenario(sc, law, trace_runs=1)
+    states = result.trace.state[:, 0]
+    fault_k = 5
+    for k in range(sc.control_steps - command_periods):
+        if k < state_periods or fault_k - command_periods < k < fault_k:
+            continue  # it saw the first state for an older one; the fault came within the periods it predicts
+        np.testing.assert_allclose(law.seen[k][0], observation_from_state(states[k + command_periods])[0],
+                                   rtol=0, atol=1e-9, err_msg=f"period {k}")
+    # Not compensated, the law sees the state of k - d_s.
+    plain = Recorder(controller_vehicle(sc), sc.target)
+    run_scenario(sc.with_overrides(delay=DelaySpec(state_periods, command_periods)), plain, trace_runs=1)
+    k = sc.control_steps - command_periods - 1
+    assert np.abs(plain.seen[k][0] - law.seen[k][0]).max() > 1e-4
+
+
+def test_compensation_holds_dp_through_a_40_ms_round_trip_that_loses_it_otherwise():
+    sc = load_scenario("realistic/delay20").with_overrides(runs=3, duration_s=20.0)
+    assert not sc.delay.compensate and load_scenario("realistic/delay20_compensated").delay.compensate
+    lost = run_scenario(sc, trace_runs=0).runs
+    assert not any(r.termination == "none" for r in lost), [r.outcome for r in lost]
+    held = run_scenario(sc.with_overrides(delay=load_scenario("realistic/delay20_compensated").delay), trace_runs=0)
+    assert all(r.success for r in held.runs), [r.to_dict() for r in held.runs]

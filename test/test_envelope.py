@@ -38,8 +38,9 @@ def test_the_realistic_suite_loads_and_each_group_is_what_the_issue_asks():
         for name, spread in spreads.items():
             assert spread.absolute == expected[name].get("absolute", False)
             assert np.all(spread.size == pytest.approx(expected[name]["uniform"])), name
-    assert [s.delay.state_periods + s.delay.command_periods for s in
-            (scenarios["realistic/delay10"], scenarios["realistic/delay20"])] == [2, 4]
+    delays = [scenarios[f"realistic/{n}"].delay for n in ("delay10", "delay20", "delay20_compensated")]
+    assert [d.state_periods + d.command_periods for d in delays] == [2, 4, 4]
+    assert [d.compensate for d in delays] == [False, False, True]
     assert scenarios["realistic/f450"].vehicle == "f450"
     goal = scenarios["realistic/goal"]
     assert goal.wind.turbulence == "moderate" and goal.delay.state_periods == 1 and goal.plant.uncertain

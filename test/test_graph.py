@@ -150,20 +150,26 @@ def test_lockstep_randomised_run_matches_eval(tmp_path, run):
 
 
 
-def test_lockstep_flight_with_delays_and_a_sensor_profile_matches_eval(tmp_path):
+@pytest.mark.parametrize("compensate", [False, True])
+def test_lockstep_flight_with_delays_and_a_sensor_profile_matches_eval(tmp_path, compensate):
     # The sim node delays the state it publishes and the command it applies as eval does; jitter is wall-clock
-    # only (ignored in lockstep and eval alike).
+    # only (ignored in lockstep and eval alike). Compensated, the controller node predicts as eval's does.
     path = write(tmp_path / "graph_delay.yaml",
                  "name: graph_delay\nvehicle: hummingbird\ncontroller: baseline\nduration_s: 8\n"
                  "control_rate_hz: 100\nseed: 5\ninitial_state: {Zn: -100.0, U: 1.0, phi: 0.1}\n"
-                 "faults:\n  - {rotor: 2, time_s: 3.0, effectiveness: 0.8}\n"
-                 "delay: {state_periods: 2, command_periods: 1, jitter_s: 0.003}\nsensors: consumer_rtk\n")
+                 "faults:\n  - {rotor: 2, time_s: 3.0, effectiveness: 0.8}\ncontroller_knows_fault: true\n"
+                 "delay: {state_periods: 2, command_periods: 1, jitter_s: 0.003, "
+                 f"compensate: {str(compensate).lower()}}}\n"
+                 "sensors: consumer_rtk\n")
     scenario = load_scenario(path)
     flight = fly(str(path), run_dir=tmp_path / "run", echo=lambda *_: None, record=False, extra={"sim": PATIENT})
     reference = run_scenario(scenario, trace_runs=1)
     data = assert_matches_eval(flight, reference, run=0)
     undelayed = run_scenario(scenario.with_overrides(delay=DelaySpec()), trace_runs=1).trace.state[:, 0]
     assert np.abs(undelayed - data["state"]).max() > 1e-6
+    other = DelaySpec(2, 1, 0.003, not compensate)
+    assert np.abs(run_scenario(scenario.with_overrides(delay=other), trace_runs=1).trace.state[:, 0]
+                  - data["state"]).max() > 1e-6
 
 def test_lockstep_flight_in_wind_turbulence_and_a_gust_matches_eval(tmp_path):
     # The sim node flies run k's turbulence (drawn from the scenario's seed and k) and the gust as eval does.

@@ -1,8 +1,8 @@
 # `quadfail compare realistic` (issue 12, item 5): dp, ddpg and relaxed-hover, 1000 Monte Carlo runs per
 # group, each on the hummingbird hovering at 100 m that loses a propeller at 1 s (config/scenarios/realistic/,
 # 30 s per run), one condition per group: wind with moderate turbulence, every plant parameter uncertain,
-# the CG off centre, delays, each of the four rotors, the low-margin f450, and issue 12 item 6's
-# combined condition. `--runs N` caps every scenario file at N runs (the rotor group has four files of
+# the CG off centre, delays (the 20 ms one also compensated by prediction), each of the four rotors, the
+# low-margin f450, and issue 12 item 6's combined condition. `--runs N` caps every scenario file at N runs (the rotor group has four files of
 # 250: 4 N) for a quick look. The results are in docs/results.md ("The realistic suite").
 name: realistic
 description: wind and turbulence, parameter uncertainty, CG offset, delays, every rotor, the low-margin vehicle
@@ -19,6 +19,7 @@ groups:
   - {name: CG 1 cm, scenarios: [realistic/cg_1cm]}
   - {name: delay 10 ms, scenarios: [realistic/delay10]}
   - {name: delay 20 ms, scenarios: [realistic/delay20]}
+  - {name: delay 20 ms compensated, scenarios: [realistic/delay20_compensated]}
   - {name: rotors 1-4, scenarios: ["realistic/rotor*"]}
   - {name: f450, scenarios: [realistic/f450]}
   - {name: goal (item 6), scenarios: [realistic/goal]}
