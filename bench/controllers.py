@@ -75,13 +75,13 @@ def time_controller(name: str, calls: int) -> dict:
         from quadfail_controller.fault_tolerant import lost_rotors
 
         assert isinstance(ctrl, DPController)
-        out, work = np.empty((1, 4)), np.empty(24)
+        out, work, memory = np.empty((1, 4)), np.empty(24), np.zeros((1, kernels.N_MEMORY))
         lost = lost_rotors(health)  # read from the health before the clock starts: the law alone is timed
         law = np.empty(calls, dtype=np.int64)
         for k in range(calls):
             s, f = states[k % 1000:k % 1000 + 1], lost[k % 1000:k % 1000 + 1]
             t0 = clock()
-            kernels.dp_batch(s, f, ctrl.params, *ctrl.att, *ctrl.alt, out, work)
+            kernels.dp_batch(s, f, ctrl.params, *ctrl.att, *ctrl.alt, out, work, memory, 0.01)
             law[k] = clock() - t0
         result["compiled_law"] = percentiles(law)
     if name == "ddpg":

@@ -41,21 +41,27 @@ import numpy as np
 
 # Layout of `PositionHold.packed` (what the DDPG kernel reads; the DP law has the same entries in its
 # own parameter vector).
-TARGET_X, TARGET_Y, KP, KD, MAX_ACCEL, GRAVITY = range(6)
+TARGET_X, TARGET_Y, KP, KD, MAX_ACCEL, GRAVITY, KI = range(7)
 
 
 @dataclass(frozen=True)
 class PositionHold:
     natural_frequency_radps: float = 0.8
     damping: float = 1.0
-    max_tilt_rad: float = 0.2
+    integral_time_s: float = 5.0
+    max_tilt_rad: float = 0.35
 
     def __post_init__(self):
-        if not (self.natural_frequency_radps >= 0.0 and self.damping >= 0.0):
-            raise ValueError(f"natural frequency and damping must be >= 0, got {self.natural_frequency_radps}, "
-                             f"{self.damping}")
-        if not (0.0 <= self.max_tilt_rad <= 0.5):
-            raise ValueError(f"max_tilt_rad must lie in [0, 0.5], got {self.max_tilt_rad}")
+        for name in ("natural_frequency_radps", "damping", "integral_time_s", "max_tilt_rad"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"PositionHold.{name} must be a finite number >= 0, got {value!r}")
+        if self.max_tilt_rad > 0.5:
+            raise ValueError(f"PositionHold.max_tilt_rad must lie in [0, 0.5], got {self.max_tilt_rad}")
+        # s^3 + Kd s^2 + Kp s + Ki is stable iff Ki < Kp Kd (Routh), i.e. integral_time_s > 1 / Kd
+        if self.integral_time_s > 0.0 and self.kp > 0.0 and not self.integral_time_s * self.kd > 1.0:
+            raise ValueError(f"PositionHold.integral_time_s must exceed 1 / Kd = {1.0 / self.kd:.3g} s for a stable "
+                             f"loop (0: no integral), got {self.integral_time_s}")
 
     @property
     def kp(self) -> float:
@@ -67,14 +73,21 @@ class PositionHold:
         """[1/s] horizontal acceleration per m/s of velocity."""
         return 2.0 * self.damping * self.natural_frequency_radps
 
+    @property
+    def ki(self) -> float:
+        """[1/s^3] rate of the integral term per metre of position error, Kp / integral_time_s (0: none)."""
+        return self.kp / self.integral_time_s if self.integral_time_s > 0.0 else 0.0
+
     def max_accel_mps2(self, gravity_mps2: float) -> float:
         """The largest horizontal acceleration the loop asks for: g tan(max_tilt)."""
         return gravity_mps2 * math.tan(self.max_tilt_rad)
 
     def packed(self, target_x_m: float, target_y_m: float, gravity_mps2: float) -> np.ndarray:
-        """(6,) target x, y [m, NED], Kp, Kd, max acceleration, g: the numbers a kernel reads."""
-        return np.array([target_x_m, target_y_m, self.kp, self.kd, self.max_accel_mps2(gravity_mps2), gravity_mps2])
+        """(7,) target x, y [m, NED], Kp, Kd, max acceleration, g, Ki: the numbers a kernel reads."""
+        return np.array([target_x_m, target_y_m, self.kp, self.kd, self.max_accel_mps2(gravity_mps2), gravity_mps2,
+                         self.ki])
 
 
 DEFAULT_HOLD = PositionHold()  # the controllers' default loop
 NO_HOLD = PositionHold(natural_frequency_radps=0.0)  # d = up: the law alone
+N_INTEGRAL = 2  # per-vehicle integral state of the loop (world x, y), `kinematics.thrust_direction_in_body`

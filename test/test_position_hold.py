@@ -82,11 +82,15 @@ def random_states(n: int, seed: int = 3) -> np.ndarray:
     return states
 
 
-def dp_direction(ctrl: DPController, state: np.ndarray) -> np.ndarray:
+def dp_direction(ctrl: DPController, state: np.ndarray, integral: np.ndarray | None = None,
+                 period_s: float = 0.01) -> np.ndarray:
+    """The direction dp's packed parameters ask for; integral (2,) is advanced (a fresh zero one if None)."""
     p = ctrl.params
+    integral = np.zeros(2) if integral is None else integral
     return np.array(kinematics.thrust_direction_in_body(state, p[kernels.TARGET_X], p[kernels.TARGET_Y],
                                                         p[kernels.HOLD_KP], p[kernels.HOLD_KD],
-                                                        p[kernels.HOLD_MAX_ACCEL], p[kernels.GRAVITY]))
+                                                        p[kernels.HOLD_MAX_ACCEL], p[kernels.GRAVITY],
+                                                        p[kernels.HOLD_KI], period_s, integral))
 
 
 def reference_direction(hold: PositionHold, target: Target, state: np.ndarray, gravity: float) -> np.ndarray:
@@ -109,7 +113,8 @@ def test_both_laws_ask_for_the_same_direction_within_the_tilt_limit(vehicle):
     tilts = []
     for s in random_states(200):
         n_dp = dp_direction(dp, s)
-        np.testing.assert_array_equal(np.array(kinematics.thrust_direction_in_body(s, *packed)), n_dp)
+        np.testing.assert_array_equal(np.array(kinematics.thrust_direction_in_body(s, *packed, 0.01, np.zeros(2))),
+                                      n_dp)
         np.testing.assert_allclose(reference_direction(hold, target, s, vehicle.gravity_mps2), n_dp, rtol=0, atol=1e-14)
         assert abs(np.linalg.norm(n_dp) - 1.0) < 1e-12
         phi, theta = s[6], s[7]

@@ -30,7 +30,7 @@ import numpy as np
 from numba import prange
 
 import quadfail_sim.simulator  # noqa: F401  (picks numba's threading layer before our parallel kernel runs)
-from quadfail_controller.position_hold import GRAVITY, KD, KP, MAX_ACCEL, TARGET_X, TARGET_Y
+from quadfail_controller.position_hold import GRAVITY, KD, KI, KP, MAX_ACCEL, TARGET_X, TARGET_Y
 from quadfail_core.compiled import njit
 from quadfail_core.kinematics import thrust_direction_in_body, up_in_body
 from quadfail_core.state import N_STATES
@@ -52,10 +52,11 @@ N_OUTPUTS = 3  # canonical rotors 1, 2, 3
 
 
 @njit(cache=True, error_model="numpy")
-def _features(s, target_alt, sd, det, offset, scale, clip, out, hold=None):
+def _features(s, target_alt, sd, det, offset, scale, clip, out, hold=None, integral=None, period=0.0):
     """Normalised features (N_FEATURES,) of one measured state s (12,) seen through S = diag(sd).
     With `hold` (`PositionHold.packed`) the 'up' features are the position loop's thrust direction
-    C^T d instead of the world up (`position_hold.py`); climb and vh stay on the true up."""
+    C^T d instead of the world up (`position_hold.py`), and its integral (2,) advances one period;
+    climb and vh stay on the true up."""
     up0, up1, up2 = up_in_body(s[6], s[7])
     nx, ny, nz = up0 * sd[0], up1 * sd[1], up2 * sd[2]
     u, v, w = s[0] * sd[0], s[1] * sd[1], s[2] * sd[2]
@@ -67,7 +68,7 @@ def _features(s, target_alt, sd, det, offset, scale, clip, out, hold=None):
         out[2] = nz
     else:
         b0, b1, b2 = thrust_direction_in_body(s, hold[TARGET_X], hold[TARGET_Y], hold[KP], hold[KD],
-                                              hold[MAX_ACCEL], hold[GRAVITY])
+                                              hold[MAX_ACCEL], hold[GRAVITY], hold[KI], period, integral)
         out[0] = b0 * sd[0]
         out[1] = b1 * sd[1]
         out[2] = b2 * sd[2]
@@ -113,8 +114,8 @@ def _mlp(x, weights, sizes, work_a, work_b, out):
 
 @njit(cache=True, error_model="numpy")
 def _policy_vehicle(state, f, target_alt, sdiag, dets, perms, offset, scale, clip, weights, sizes, speed_lo, speed_hi,
-                    failed_cmd, feat, work_a, work_b, act, out, hold):
-    _features(state, target_alt, sdiag[f], dets[f], offset, scale, clip, feat, hold)
+                    failed_cmd, feat, work_a, work_b, act, out, hold, integral, period):
+    _features(state, target_alt, sdiag[f], dets[f], offset, scale, clip, feat, hold, integral, period)
     _mlp(feat, weights, sizes, work_a, work_b, act)
     for i in range(4):
         c = perms[f, i]
@@ -123,20 +124,22 @@ def _policy_vehicle(state, f, target_alt, sdiag, dets, perms, offset, scale, cli
 
 @njit(cache=True, error_model="numpy")
 def policy_batch(states, failed, target_alt, sdiag, dets, perms, offset, scale, clip, weights, sizes,
-                 speed_lo, speed_hi, failed_cmd, out, hold=None):
+                 speed_lo, speed_hi, failed_cmd, out, hold=None, integral=None, period=0.0):
     """Rotor commands out (N, 4) for the vehicles whose failed[k] >= 0 (0-based rotor); others untouched.
-    hold: `PositionHold.packed`, or None for the policy alone (the world up in its features)."""
+    hold: `PositionHold.packed`, or None for the policy alone (the world up in its features); with it,
+    integral (N, 2): the loop's per-vehicle integral, advanced one period of `period` s."""
     width = sizes.max()
     feat, work_a, work_b, act = np.empty(sizes[0]), np.empty(width), np.empty(width), np.empty(sizes[-1])
     for k in range(states.shape[0]):
         if failed[k] >= 0:
             _policy_vehicle(states[k], failed[k], target_alt, sdiag, dets, perms, offset, scale, clip, weights, sizes,
-                            speed_lo, speed_hi, failed_cmd, feat, work_a, work_b, act, out[k], hold)
+                            speed_lo, speed_hi, failed_cmd, feat, work_a, work_b, act, out[k], hold,
+                            None if integral is None else integral[k], period)
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
 def policy_batch_parallel(states, failed, target_alt, sdiag, dets, perms, offset, scale, clip, weights, sizes,
-                          speed_lo, speed_hi, failed_cmd, out, hold=None):
+                          speed_lo, speed_hi, failed_cmd, out, hold=None, integral=None, period=0.0):
     """The same, vehicles spread over threads (each vehicle's numbers as in the serial kernel)."""
     n = states.shape[0]
     width = sizes.max()
@@ -145,7 +148,8 @@ def policy_batch_parallel(states, failed, target_alt, sdiag, dets, perms, offset
     for k in prange(n):
         if failed[k] >= 0:
             _policy_vehicle(states[k], failed[k], target_alt, sdiag, dets, perms, offset, scale, clip, weights, sizes,
-                            speed_lo, speed_hi, failed_cmd, feat[k], work_a[k], work_b[k], act[k], out[k], hold)
+                            speed_lo, speed_hi, failed_cmd, feat[k], work_a[k], work_b[k], act[k], out[k], hold,
+                            None if integral is None else integral[k], period)
 
 
 @njit(cache=True)

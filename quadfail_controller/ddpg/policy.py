@@ -20,7 +20,7 @@ from quadfail_controller.base import Observation
 from quadfail_controller.ddpg.kernels import PARALLEL_FROM, feature_normalisation, policy_batch, policy_batch_parallel
 from quadfail_controller.ddpg.policy_file import Policy, PolicyFileError, load_policy, shipped_policy_path
 from quadfail_controller.fault_tolerant import FaultTolerantController
-from quadfail_controller.position_hold import DEFAULT_HOLD, TARGET_X, TARGET_Y, PositionHold
+from quadfail_controller.position_hold import DEFAULT_HOLD, N_INTEGRAL, TARGET_X, TARGET_Y, PositionHold
 from quadfail_controller.symmetry import CANONICAL_ROTOR, symmetry_frames
 from quadfail_core.target import Target
 from quadfail_core.vehicle import Vehicle
@@ -58,6 +58,11 @@ class DDPGController(FaultTolerantController):
         self._target_alt = float(target.altitude_m)
         self.hold = hold
         self._hold = hold.packed(target.x_m, target.y_m, vehicle.gravity_mps2)
+        self.memory = np.zeros((0, N_INTEGRAL))  # per vehicle: the position loop's integral
+
+    def reset(self, n: int) -> None:
+        super().reset(n)
+        self.memory = np.zeros((n, N_INTEGRAL))
 
     def set_target(self, target: Target) -> None:
         super().set_target(target)
@@ -74,4 +79,5 @@ class DDPGController(FaultTolerantController):
                        out: np.ndarray) -> None:
         kernel = policy_batch_parallel if len(states) >= PARALLEL_FROM else policy_batch
         kernel(states, lost, self._target_alt, self._sdiag, self._dets, self._perms, self._offset, self._scale,
-               self._clip, self.policy.flat, self.policy.sizes, self._lo, self._hi, self._lo, out, self._hold)
+               self._clip, self.policy.flat, self.policy.sizes, self._lo, self._hi, self._lo, out, self._hold,
+               self.memory, period_s)

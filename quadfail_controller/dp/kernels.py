@@ -114,10 +114,11 @@ def policy_sweep(value, reward, base, frac, offsets, gamma, n_actions, policy, n
 # --- the in-flight law -----------------------------------------------------------------------------
 # Layout of the packed parameter vector the law reads.
 (MASS, GRAVITY, THRUST_CONST, THRUST_MAX, SPEED_MIN, SPEED_MAX, MIN_VERTICAL, TARGET_ALTITUDE,
- TARGET_X, TARGET_Y, HOLD_KP, HOLD_KD, HOLD_MAX_ACCEL) = range(13)
-FRAMES = 13  # then 4 frames (one per physical failed rotor) of FRAME_SIZE numbers each
+ TARGET_X, TARGET_Y, HOLD_KP, HOLD_KD, HOLD_MAX_ACCEL, HOLD_KI, ALT_KI, ALT_I_MAX) = range(16)
+FRAMES = 16  # then 4 frames (one per physical failed rotor) of FRAME_SIZE numbers each
 FRAME_SIZE = 15  # valid, det, S (9, row-major), roles a, b, opposite, failed (4)
 N_LAW = FRAMES + 4 * FRAME_SIZE
+N_MEMORY = 3  # per-vehicle state of the law: the position loop's integral (x, y), the collective trim
 
 
 @njit(cache=True, error_model="numpy")
@@ -185,18 +186,22 @@ def lookup(floats, ints, x, out, work):
 
 
 @njit(cache=True, error_model="numpy")
-def dp_law(s, failed, p, att_f, att_i, alt_f, alt_i, out, work):
+def dp_law(s, failed, p, att_f, att_i, alt_f, alt_i, out, work, memory, period):
     """One vehicle, rotor `failed` (0-based) lost: state s (12,) -> rotor speed commands out (4,).
     Two table look-ups (attitude: differential and opposite thrust; altitude: vertical acceleration),
     then the allocation; nothing is searched or simulated. The attitude table's 'up' is the position
     loop's desired thrust direction d seen in the body, n = C^T d (`kinematics.thrust_direction_in_body`);
-    with d = up this is the table's own state. work: scratch of 24 numbers."""
+    with d = up this is the table's own state. The collective adds a trim b to the altitude table's
+    vertical acceleration, b' = -ALT_KI (altitude - target), |b| <= ALT_I_MAX, not integrated on
+    while the allocation clips the collective the way b would push it (`docs/controllers.md`).
+    memory (N_MEMORY,): this vehicle's integrals (the loop's x, y; b), advanced one period.
+    work: scratch of 24 numbers."""
     f = FRAMES + failed * FRAME_SIZE
     det = p[f + 1]
     up0, up1, up2 = up_in_body(s[6], s[7])  # the true world up in body axes (not d)
     climb = s[0] * up0 + s[1] * up1 + s[2] * up2
     nb0, nb1, nb2 = thrust_direction_in_body(s, p[TARGET_X], p[TARGET_Y], p[HOLD_KP], p[HOLD_KD], p[HOLD_MAX_ACCEL],
-                                             p[GRAVITY])
+                                             p[GRAVITY], p[HOLD_KI], period, memory)
     m = f + 2
     n0 = p[m] * nb0 + p[m + 1] * nb1 + p[m + 2] * nb2  # table frame: n = S n_body, omega = det S omega_body
     n1 = p[m + 3] * nb0 + p[m + 4] * nb1 + p[m + 5] * nb2
@@ -209,9 +214,16 @@ def dp_law(s, failed, p, att_f, att_i, alt_f, alt_i, out, work):
     x[0], x[1], x[2], x[3], x[4] = n0, n1, o0 - spin * n0, o1 - spin * n1, spin
     lookup(att_f, att_i, x, act, scratch)  # act[0] differential, act[1] opposite thrust
     differential, opposite = act[0], act[1]
-    x[0], x[1] = -s[11] - p[TARGET_ALTITUDE], climb
+    error = -s[11] - p[TARGET_ALTITUDE]
+    x[0], x[1] = error, climb
     lookup(alt_f, alt_i, x, act, scratch)  # act[0] vertical acceleration
-    allocate(-up2, act[0], differential, opposite, p, thrust)  # lift / thrust = cos(true tilt), d or not
+    trim = memory[2] if p[ALT_KI] > 0.0 else 0.0
+    allocate(-up2, act[0] + trim, differential, opposite, p, thrust)  # lift / thrust = cos(true tilt), d or not
+    if p[ALT_KI] > 0.0 and math.isfinite(error):
+        wanted = p[MASS] * (p[GRAVITY] + act[0] + trim) / max(-up2, p[MIN_VERTICAL])
+        got = thrust[0] + thrust[1] + thrust[2]
+        if not ((error < 0.0 and got < wanted) or (error > 0.0 and got > wanted)):  # clipped: hold b
+            memory[2] = min(max(trim - p[ALT_KI] * error * period, -p[ALT_I_MAX]), p[ALT_I_MAX])
     r = f + 11
     finite = True
     for i in range(3):
@@ -225,12 +237,12 @@ def dp_law(s, failed, p, att_f, att_i, alt_f, alt_i, out, work):
 
 
 @njit(cache=True, error_model="numpy")
-def dp_batch(states, failed, p, att_f, att_i, alt_f, alt_i, out, work):
-    """`dp_law` for each vehicle k that lost rotor failed[k] >= 0 (0-based); the other rows of out are
-    not written. Every lost rotor must be one the packed frames cover."""
+def dp_batch(states, failed, p, att_f, att_i, alt_f, alt_i, out, work, memory, period):
+    """`dp_law` for each vehicle k that lost rotor failed[k] >= 0 (0-based); the other rows of out and
+    memory (N, N_MEMORY) are not written. Every lost rotor must be one the packed frames cover."""
     for k in range(states.shape[0]):
         if failed[k] >= 0:
-            dp_law(states[k], failed[k], p, att_f, att_i, alt_f, alt_i, out[k], work)
+            dp_law(states[k], failed[k], p, att_f, att_i, alt_f, alt_i, out[k], work, memory[k], period)
 
 
 @njit(cache=True, parallel=True, error_model="numpy")

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from quadfail_controller.dp import kernels
-from quadfail_controller.dp.law import law_params
+from quadfail_controller.dp.law import DEFAULT_TRIM, CollectiveTrim, law_params
 from quadfail_controller.dp.table import Table, TableError, load_table
 from quadfail_controller.fault_tolerant import FaultTolerantController
 from quadfail_controller.position_hold import DEFAULT_HOLD, PositionHold
@@ -61,7 +61,7 @@ class DPController(FaultTolerantController):
     name = "dp"
 
     def __init__(self, vehicle: Vehicle, target: Target, table: str | Path | Table | None = None,
-                 hold: PositionHold = DEFAULT_HOLD):
+                 hold: PositionHold = DEFAULT_HOLD, trim: CollectiveTrim = DEFAULT_TRIM):
         if isinstance(table, Table):
             table.check_vehicle(vehicle)
             self.table = table
@@ -70,14 +70,19 @@ class DPController(FaultTolerantController):
             self.table = load_table(path, vehicle=vehicle)
         super().__init__(vehicle, target, assumed_failed_rotor=self.table.failed_rotor)
         self.frames = rotor_frames(self.table, vehicle)
-        self.hold = hold
+        self.hold, self.trim = hold, trim
         self.params = law_params(vehicle, target.altitude_m, self.frames, float(self.table.meta["min_vertical"]),
-                                 (target.x_m, target.y_m), hold)
+                                 (target.x_m, target.y_m), hold, trim)
         self.att = kernels.pack_table(self.table.arrays["attitude_policy"], self.table.arrays["attitude_nodes"],
                                       self.table.arrays["attitude_counts"])
         self.alt = kernels.pack_table(self.table.arrays["altitude_policy"], self.table.arrays["altitude_nodes"],
                                       self.table.arrays["altitude_counts"])
         self._work = np.empty(24)
+        self.memory = np.zeros((0, kernels.N_MEMORY))  # per vehicle: the position loop's integral, the collective trim
+
+    def reset(self, n: int) -> None:
+        super().reset(n)
+        self.memory = np.zeros((n, kernels.N_MEMORY))
 
     def set_target(self, target: Target) -> None:
         super().set_target(target)
@@ -95,4 +100,4 @@ class DPController(FaultTolerantController):
 
     def fly_lost_rotor(self, states: np.ndarray, lost: np.ndarray, health: np.ndarray | None, period_s: float,
                        out: np.ndarray) -> None:
-        kernels.dp_batch(states, lost, self.params, *self.att, *self.alt, out, self._work)
+        kernels.dp_batch(states, lost, self.params, *self.att, *self.alt, out, self._work, self.memory, period_s)
