@@ -48,7 +48,7 @@ TARGET_X, TARGET_Y, KP, KD, MAX_ACCEL, GRAVITY, KI = range(7)
 class PositionHold:
     natural_frequency_radps: float = 0.8
     damping: float = 1.0
-    integral_time_s: float = 5.0
+    integral_time_s: float = 4.0
     max_tilt_rad: float = 0.35
 
     def __post_init__(self):
@@ -58,10 +58,12 @@ class PositionHold:
                 raise ValueError(f"PositionHold.{name} must be a finite number >= 0, got {value!r}")
         if self.max_tilt_rad > 0.5:
             raise ValueError(f"PositionHold.max_tilt_rad must lie in [0, 0.5], got {self.max_tilt_rad}")
-        # s^3 + Kd s^2 + Kp s + Ki is stable iff Ki < Kp Kd (Routh), i.e. integral_time_s > 1 / Kd
-        if self.integral_time_s > 0.0 and self.kp > 0.0 and not self.integral_time_s * self.kd > 1.0:
-            raise ValueError(f"PositionHold.integral_time_s must exceed 1 / Kd = {1.0 / self.kd:.3g} s for a stable "
-                             f"loop (0: no integral), got {self.integral_time_s}")
+        # a_I' = a_pd / Ti: s^3 + Kd s^2 + (Kp + Kd / Ti) s + Kp / Ti, stable iff Kd Kp Ti + Kd^2 > Kp (Routh)
+        kp, kd, ti = self.kp, self.kd, self.integral_time_s
+        if ti > 0.0 and kp > 0.0 and not kd * kp * ti + kd * kd > kp:
+            raise ValueError(f"PositionHold.integral_time_s must exceed (Kp - Kd^2) / (Kd Kp) = "
+                             f"{(kp - kd * kd) / (kd * kp) if kd > 0.0 else math.inf:.3g} s for a stable loop "
+                             f"(0: no integral), got {ti}")
 
     @property
     def kp(self) -> float:
@@ -75,8 +77,8 @@ class PositionHold:
 
     @property
     def ki(self) -> float:
-        """[1/s^3] rate of the integral term per metre of position error, Kp / integral_time_s (0: none)."""
-        return self.kp / self.integral_time_s if self.integral_time_s > 0.0 else 0.0
+        """[1/s] 1 / integral_time_s: a_I' = ki a_pd, the integral takes over a steady PD demand (0: none)."""
+        return 1.0 / self.integral_time_s if self.integral_time_s > 0.0 and self.kp > 0.0 else 0.0
 
     def max_accel_mps2(self, gravity_mps2: float) -> float:
         """The largest horizontal acceleration the loop asks for: g tan(max_tilt)."""

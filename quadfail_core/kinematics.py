@@ -40,19 +40,19 @@ def up_in_body(phi, theta):
 @njit(cache=True, error_model="numpy")
 def thrust_direction_in_body(s, target_x, target_y, kp, kd, max_accel, gravity, ki, period, integral):
     """C^T d: the position loop's desired thrust direction d (`quadfail_controller/position_hold.py`)
-    seen in the body, for the measured state s (12,). a = Kp e - Kd v + a_I (world, horizontal,
-    e = target - position), |a| <= max_accel, d = (a_x, a_y, -g) / |.| in NED; d = up (0, 0, -1) at
-    rest over the target with a_I = 0, and where position or velocity are not finite.
-    integral (2,): this vehicle's integral term a_I [m/s^2, world x, y], advanced here by one period
-    after it was used: a_I += Ki e period, except while the tilt limit holds the command and the step
-    would push it further out (conditional integration), and |a_I| <= max_accel (anti-windup).
+    seen in the body, for the measured state s (12,). a = a_pd + a_I, a_pd = Kp e - Kd v (world,
+    horizontal, e = target - position), |a| <= max_accel, d = (a_x, a_y, -g) / |.| in NED; d = up
+    (0, 0, -1) at rest over the target with a_I = 0, and where position or velocity are not finite.
+    integral (2,): this vehicle's a_I [m/s^2, world x, y], advanced here by one period after it was
+    used: a_I += ki a_pd period (ki = 1 / integral time), except while the tilt limit holds the
+    command and the step would push it further out (conditional integration); |a_I| <= max_accel.
     ki = 0: the PD loop, integral neither read nor written."""
     c00, c01, c02, c10, c11, c12, c20, c21, c22 = body_to_ned(s[6], s[7], s[8])
     vx = c00 * s[0] + c01 * s[1] + c02 * s[2]  # world (NED) velocity
     vy = c10 * s[0] + c11 * s[1] + c12 * s[2]
-    ex, ey = target_x - s[9], target_y - s[10]
-    ax = kp * ex - kd * vx
-    ay = kp * ey - kd * vy
+    ax = kp * (target_x - s[9]) - kd * vx
+    ay = kp * (target_y - s[10]) - kd * vy
+    pdx, pdy = ax, ay
     if ki > 0.0:
         ax += integral[0]
         ay += integral[1]
@@ -63,8 +63,8 @@ def thrust_direction_in_body(s, target_x, target_y, kp, kd, max_accel, gravity, 
     saturated = size > max_accel
     if saturated:  # limit the tilt, keeping the direction
         ax, ay = ax * max_accel / size, ay * max_accel / size
-    if ki > 0.0 and finite and (not saturated or ex * ax + ey * ay < 0.0):
-        ix, iy = integral[0] + ki * ex * period, integral[1] + ki * ey * period
+    if ki > 0.0 and finite and (not saturated or pdx * ax + pdy * ay < 0.0):
+        ix, iy = integral[0] + ki * pdx * period, integral[1] + ki * pdy * period
         isize = math.sqrt(ix * ix + iy * iy)
         if isize > max_accel:
             ix, iy = ix * max_accel / isize, iy * max_accel / isize

@@ -23,7 +23,7 @@ class CollectiveTrim:
     gain 0.5 1/s^3: a 1 m error adds 0.5 m/s^2 per second, slower than the table's own altitude
     response (it answers a 1 m error with its full 5 m/s^2); max 0.5 g, more than the rotors can add."""
 
-    gain_per_s3: float = 0.5
+    gain_per_s3: float = 2.0
     max_mps2: float = 4.9
 
     def __post_init__(self):
