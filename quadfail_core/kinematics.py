@@ -45,7 +45,8 @@ def thrust_direction_in_body(s, target_x, target_y, kp, kd, max_accel, gravity, 
     (0, 0, -1) at rest over the target with a_I = 0, and where position or velocity are not finite.
     integral (2,): this vehicle's a_I [m/s^2, world x, y], advanced here by one period after it was
     used: a_I += ki a_pd period (ki = 1 / integral time), except while the tilt limit holds the
-    command and the step would push it further out (conditional integration); |a_I| <= max_accel.
+    command (conditional integration: with |a_I| <= max_accel, which is kept, a saturated command
+    always has a_pd . a > 0, so any step would push it further out).
     ki = 0: the PD loop, integral neither read nor written."""
     c00, c01, c02, c10, c11, c12, c20, c21, c22 = body_to_ned(s[6], s[7], s[8])
     vx = c00 * s[0] + c01 * s[1] + c02 * s[2]  # world (NED) velocity
@@ -63,7 +64,7 @@ def thrust_direction_in_body(s, target_x, target_y, kp, kd, max_accel, gravity, 
     saturated = size > max_accel
     if saturated:  # limit the tilt, keeping the direction
         ax, ay = ax * max_accel / size, ay * max_accel / size
-    if ki > 0.0 and finite and (not saturated or pdx * ax + pdy * ay < 0.0):
+    if ki > 0.0 and finite and not saturated:
         ix, iy = integral[0] + ki * pdx * period, integral[1] + ki * pdy * period
         isize = math.sqrt(ix * ix + iy * iy)
         if isize > max_accel:

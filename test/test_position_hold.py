@@ -10,11 +10,12 @@ from quadfail_controller.base import Observation
 from quadfail_controller.ddpg import kernels as ddpg_kernels
 from quadfail_controller.ddpg.policy import DDPGController
 from quadfail_controller.dp import kernels
+from quadfail_controller.dp.law import DEFAULT_TRIM, NO_TRIM, CollectiveTrim
 from quadfail_controller.dp.policy import DPController
 from quadfail_controller.position_hold import NO_HOLD, PositionHold
 from quadfail_core import kinematics
 from quadfail_core.faults import RotorFault
-from quadfail_core.scenario import load_scenario
+from quadfail_core.scenario import load_scenario, scenario_from_dict
 from quadfail_core.state import XN, YN, ZN
 from quadfail_core.target import Target
 from quadfail_eval.runner import run_scenario
@@ -162,3 +163,124 @@ def test_loop_off_is_the_law_alone(vehicle):
                               ddpg._offset, ddpg._scale, ddpg._clip, ddpg.policy.flat, ddpg.policy.sizes, ddpg._lo,
                               ddpg._hi, ddpg._lo, bare)
     np.testing.assert_array_equal(ddpg.act(Observation(0.0, states, health), 0.01), bare)
+
+
+# --- the integral term (`PositionHold.integral_time_s`) and the DP collective trim ----------------
+
+def windy_loss(wind, seconds: float = 60.0):
+    """Rotor 4 lost at t = 0 while hovering at 100 m in a steady wind (NED, m/s)."""
+    return scenario_from_dict({"name": "windy_hold", "vehicle": "hummingbird", "controller": "dp",
+                               "duration_s": seconds, "control_rate_hz": 100, "target": {"altitude_m": 100.0},
+                               "initial_state": {"Zn": -100.0}, "faults": [{"rotor": 4, "time_s": 0.0}],
+                               "wind": {"velocity_mps": list(wind)}})
+
+
+def settled(result, seconds: float = 5.0):
+    """Mean world ground velocity (2,) and position (2,) over the last `seconds` (the body spins: average)."""
+    t, s = result.trace.time_s, result.trace.state[:, 0]
+    tail = s[t >= t[-1] - seconds]
+    ground = np.array([kinematics.rotation_body_to_ned(*x[6:9]) @ x[0:3] for x in tail])
+    return ground.mean(axis=0)[:2], tail[:, [XN, YN]].mean(axis=0)
+
+
+@pytest.mark.parametrize("name", ["dp", "ddpg"])
+def test_in_steady_wind_the_integral_brings_ground_speed_and_hold_offset_to_zero(vehicle, name):
+    """6 m/s from the south: the PD loop alone stops the drift but stays downwind, by the acceleration
+    the drag needs over Kp (~2 m); with the integral the offset goes too."""
+    sc = windy_loss((6.0, 0.0, 0.0))
+    pid = run_scenario(sc, CONTROLLERS[name](vehicle, sc.target), progress=False)
+    pd = run_scenario(sc, CONTROLLERS[name](vehicle, sc.target, hold=PositionHold(integral_time_s=0.0)), progress=False)
+    speed, offset = settled(pid)
+    assert np.linalg.norm(speed) < 0.05 and np.linalg.norm(offset) < 0.1
+    pd_speed, pd_offset = settled(pd)
+    assert np.linalg.norm(pd_speed) < 0.05 and pd_offset[0] > 1.5  # downwind: north
+    assert pid.runs[0].success and pid.runs[0].hover_time_s == pytest.approx(60.0)
+
+
+def test_integral_is_held_while_the_tilt_limit_holds_and_stays_within_it(vehicle):
+    """Random states, stepped one after another through one integral: a step with the command at
+    the tilt limit leaves it exactly as it was; every other adds a_pd period / Ti; |a_I| <= max_accel."""
+    hold = PositionHold(integral_time_s=0.5)  # fast, so that it reaches its limit within the test
+    target = Target(100.0, 0.0, 0.0, 0.0)
+    p = hold.packed(target.x_m, target.y_m, vehicle.gravity_mps2)
+    amax = hold.max_accel_mps2(vehicle.gravity_mps2)
+    integral = np.zeros(2)
+    saturated = free = 0
+    states = random_states(3000, seed=11)
+    states[::2, 0:3] *= 0.1  # every other one slow and near the target, so that both cases occur
+    states[::2, 9:11] *= 0.1
+    for s in states:
+        before = integral.copy()
+        c = kinematics.rotation_body_to_ned(*s[6:9])
+        a_pd = hold.kp * (-s[9:11]) - hold.kd * (c @ s[0:3])[:2]
+        kinematics.thrust_direction_in_body(s, *p, 0.01, integral)
+        if np.linalg.norm(a_pd + before) > amax:
+            saturated += 1
+            np.testing.assert_array_equal(integral, before)
+        else:
+            free += 1
+            expected = before + a_pd * 0.01 / 0.5
+            expected *= min(1.0, amax / np.linalg.norm(expected))
+            np.testing.assert_allclose(integral, expected, rtol=0, atol=1e-15)
+        assert np.linalg.norm(integral) <= amax * (1 + 1e-12)
+    assert saturated > 100 and free > 100
+
+
+@pytest.mark.parametrize("name", ["dp", "ddpg"])
+def test_reset_forgets_the_integral(vehicle, name):
+    target = Target(100.0, 0.0, 0.0, 0.0)
+    state = np.zeros((1, 12))
+    state[0, ZN], state[0, XN] = -100.0, 1.0
+    health = np.array([[1.0, 1.0, 1.0, 0.0]])
+    flown, fresh = CONTROLLERS[name](vehicle, target), CONTROLLERS[name](vehicle, target)
+    flown.reset(1)
+    for k in range(200):
+        flown.act(Observation(0.01 * k, state, health), 0.01)
+    assert np.abs(flown.memory).max() > 0.1
+    flown.reset(1)
+    fresh.reset(1)
+    np.testing.assert_array_equal(flown.memory, 0.0)
+    np.testing.assert_array_equal(flown.act(Observation(0.0, state, health), 0.01),
+                                  fresh.act(Observation(0.0, state, health), 0.01))
+
+
+def test_dp_collective_trim_takes_out_the_altitude_offset_of_a_downdraft(vehicle):
+    """6 m/s wind with a 2.5 m/s downdraft: the air through the discs costs thrust (eq. 5) that the
+    law's static k Omega^2 does not see; the table alone settles low, the trim brings it back."""
+    sc = windy_loss((6.0, 0.0, 2.5))
+    trimmed = run_scenario(sc, DPController(vehicle, sc.target), progress=False)
+    bare = run_scenario(sc, DPController(vehicle, sc.target, trim=NO_TRIM), progress=False)
+    altitude = {name: float(-r.trace.state[-500:, 0, ZN].mean()) for name, r in (("trim", trimmed), ("bare", bare))}
+    assert abs(altitude["trim"] - 100.0) < 0.1
+    assert altitude["bare"] < 99.7
+
+
+def test_dp_collective_trim_is_held_while_the_rotors_are_at_full_thrust(vehicle):
+    """20 m below the target at rest: the table asks its most, the trim grows until the allocation
+    clips the collective, then holds, well inside its own limit."""
+    ctrl = DPController(vehicle, Target(100.0, 0.0, 0.0, 0.0))
+    state = np.zeros((1, 12))
+    state[0, ZN] = -80.0
+    health = np.array([[1.0, 1.0, 1.0, 0.0]])
+    ctrl.reset(1)
+    trims = []
+    for k in range(1000):
+        cmd = ctrl.act(Observation(0.01 * k, state, health), 0.01)
+        trims.append(ctrl.memory[0, 2])
+    assert 0.5 < trims[-1] < DEFAULT_TRIM.max_mps2 - 1.0
+    assert trims[-1] == trims[-200]  # held, not creeping
+    assert cmd[0, :2].max() == pytest.approx(vehicle.rotor_speed_max_radps)
+
+
+@pytest.mark.parametrize("make, field", [
+    (lambda: PositionHold(integral_time_s=-1.0), "integral_time_s"),
+    (lambda: PositionHold(integral_time_s=float("nan")), "integral_time_s"),
+    (lambda: PositionHold(damping=0.2, integral_time_s=0.5), "integral_time_s"),  # unstable: Routh
+    (lambda: PositionHold(max_tilt_rad=0.6), "max_tilt_rad"),
+    (lambda: PositionHold(damping=-1.0), "damping"),
+    (lambda: CollectiveTrim(gain_per_s3=-0.1), "gain_per_s3"),
+    (lambda: CollectiveTrim(max_mps2=float("inf")), "max_mps2"),
+])
+def test_bad_loop_settings_are_refused_naming_the_field(make, field):
+    with pytest.raises(ValueError, match=field):
+        make()

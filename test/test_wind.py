@@ -197,7 +197,7 @@ def test_position_hold_in_steady_wind_brings_ground_speed_to_zero():
 
 def test_dp_position_hold_after_rotor_loss_in_wind():
     """Rotor 4 lost at t = 0 in a 2 m/s wind: the DP law's position hold stops the drift (ground speed
-    to ~0); it is a PD loop, so the steady wind leaves an offset, not a speed."""
+    to ~0; the integral of the loop also takes out the offset a PD loop would leave, test_position_hold)."""
     data = {"name": "windy_dp", "vehicle": "hummingbird", "controller": "dp", "duration_s": 40.0,
             "control_rate_hz": 100, "target": {"altitude_m": 10.0}, "initial_state": {"Zn": -10.0},
             "faults": [{"rotor": 4, "time_s": 0.0}], "wind": {"velocity_mps": [2.0, 0.0, 0.0]}}
