@@ -41,7 +41,7 @@ import numpy as np
 
 # Layout of `PositionHold.packed` (what the DDPG kernel reads; the DP law has the same entries in its
 # own parameter vector).
-TARGET_X, TARGET_Y, KP, KD, MAX_ACCEL, GRAVITY, KI = range(7)
+TARGET_X, TARGET_Y, KP, KD, MAX_ACCEL, GRAVITY, KI, PD_MAX_ACCEL = range(8)
 
 
 @dataclass(frozen=True)
@@ -50,14 +50,18 @@ class PositionHold:
     damping: float = 1.0
     integral_time_s: float = 4.0
     max_tilt_rad: float = 0.35
+    max_pd_tilt_rad: float = 0.2
 
     def __post_init__(self):
-        for name in ("natural_frequency_radps", "damping", "integral_time_s", "max_tilt_rad"):
+        for name in ("natural_frequency_radps", "damping", "integral_time_s", "max_tilt_rad", "max_pd_tilt_rad"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"PositionHold.{name} must be a finite number >= 0, got {value!r}")
         if self.max_tilt_rad > 0.5:
             raise ValueError(f"PositionHold.max_tilt_rad must lie in [0, 0.5], got {self.max_tilt_rad}")
+        if self.max_pd_tilt_rad > self.max_tilt_rad:
+            raise ValueError(f"PositionHold.max_pd_tilt_rad must not exceed max_tilt_rad ({self.max_tilt_rad}), "
+                             f"got {self.max_pd_tilt_rad}")
         # a_I' = a_pd / Ti: s^3 + Kd s^2 + (Kp + Kd / Ti) s + Kp / Ti, stable iff Kd Kp Ti + Kd^2 > Kp (Routh)
         kp, kd, ti = self.kp, self.kd, self.integral_time_s
         if ti > 0.0 and kp > 0.0 and not kd * kp * ti + kd * kd > kp:
@@ -84,10 +88,14 @@ class PositionHold:
         """The largest horizontal acceleration the loop asks for: g tan(max_tilt)."""
         return gravity_mps2 * math.tan(self.max_tilt_rad)
 
+    def max_pd_accel_mps2(self, gravity_mps2: float) -> float:
+        """The most the PD part alone asks for: g tan(max_pd_tilt)."""
+        return gravity_mps2 * math.tan(self.max_pd_tilt_rad)
+
     def packed(self, target_x_m: float, target_y_m: float, gravity_mps2: float) -> np.ndarray:
-        """(7,) target x, y [m, NED], Kp, Kd, max acceleration, g, Ki: the numbers a kernel reads."""
+        """(8,) target x, y [m, NED], Kp, Kd, max acceleration, g, Ki, PD max acceleration: what a kernel reads."""
         return np.array([target_x_m, target_y_m, self.kp, self.kd, self.max_accel_mps2(gravity_mps2), gravity_mps2,
-                         self.ki])
+                         self.ki, self.max_pd_accel_mps2(gravity_mps2)])
 
 
 DEFAULT_HOLD = PositionHold()  # the controllers' default loop

@@ -38,11 +38,12 @@ def up_in_body(phi, theta):
 
 
 @njit(cache=True, error_model="numpy")
-def thrust_direction_in_body(s, target_x, target_y, kp, kd, max_accel, gravity, ki, period, integral):
+def thrust_direction_in_body(s, target_x, target_y, kp, kd, max_accel, gravity, ki, period, integral, pd_max_accel):
     """C^T d: the position loop's desired thrust direction d (`quadfail_controller/position_hold.py`)
     seen in the body, for the measured state s (12,). a = a_pd + a_I, a_pd = Kp e - Kd v (world,
-    horizontal, e = target - position), |a| <= max_accel, d = (a_x, a_y, -g) / |.| in NED; d = up
-    (0, 0, -1) at rest over the target with a_I = 0, and where position or velocity are not finite.
+    horizontal, e = target - position) limited to |a_pd| <= pd_max_accel, |a| <= max_accel,
+    d = (a_x, a_y, -g) / |.| in NED; d = up (0, 0, -1) at rest over the target with a_I = 0, and
+    where position or velocity are not finite.
     integral (2,): this vehicle's a_I [m/s^2, world x, y], advanced here by one period after it was
     used: a_I += ki a_pd period (ki = 1 / integral time), except while the tilt limit holds the
     command (conditional integration: with |a_I| <= max_accel, which is kept, a saturated command
@@ -53,6 +54,9 @@ def thrust_direction_in_body(s, target_x, target_y, kp, kd, max_accel, gravity, 
     vy = c10 * s[0] + c11 * s[1] + c12 * s[2]
     ax = kp * (target_x - s[9]) - kd * vx
     ay = kp * (target_y - s[10]) - kd * vy
+    pd = math.sqrt(ax * ax + ay * ay)
+    if pd > pd_max_accel:  # what a position error alone may ask (transients); the integral adds the rest
+        ax, ay = ax * pd_max_accel / pd, ay * pd_max_accel / pd
     pdx, pdy = ax, ay
     if ki > 0.0:
         ax += integral[0]

@@ -91,7 +91,8 @@ def dp_direction(ctrl: DPController, state: np.ndarray, integral: np.ndarray | N
     return np.array(kinematics.thrust_direction_in_body(state, p[kernels.TARGET_X], p[kernels.TARGET_Y],
                                                         p[kernels.HOLD_KP], p[kernels.HOLD_KD],
                                                         p[kernels.HOLD_MAX_ACCEL], p[kernels.GRAVITY],
-                                                        p[kernels.HOLD_KI], period_s, integral))
+                                                        p[kernels.HOLD_KI], period_s, integral,
+                                                        p[kernels.HOLD_PD_MAX_ACCEL]))
 
 
 def reference_direction(hold: PositionHold, target: Target, state: np.ndarray, gravity: float) -> np.ndarray:
@@ -107,15 +108,15 @@ def reference_direction(hold: PositionHold, target: Target, state: np.ndarray, g
 def test_both_laws_ask_for_the_same_direction_within_the_tilt_limit(vehicle):
     """dp's packed law parameters and ddpg's packed hold vector give the one kernel the same loop, and
     it computes the loop of position_hold.py."""
-    hold = PositionHold(natural_frequency_radps=0.6, damping=0.9, max_tilt_rad=0.15)
+    hold = PositionHold(natural_frequency_radps=0.6, damping=0.9, max_tilt_rad=0.15, max_pd_tilt_rad=0.15)
     target = Target(100.0, 1.5, -2.5, 0.0)
     dp = DPController(vehicle, target, hold=hold)
     packed = hold.packed(target.x_m, target.y_m, vehicle.gravity_mps2)
     tilts = []
     for s in random_states(200):
         n_dp = dp_direction(dp, s)
-        np.testing.assert_array_equal(np.array(kinematics.thrust_direction_in_body(s, *packed, 0.01, np.zeros(2))),
-                                      n_dp)
+        kernel = kinematics.thrust_direction_in_body(s, *packed[:7], 0.01, np.zeros(2), packed[7])
+        np.testing.assert_array_equal(np.array(kernel), n_dp)
         np.testing.assert_allclose(reference_direction(hold, target, s, vehicle.gravity_mps2), n_dp, rtol=0, atol=1e-14)
         assert abs(np.linalg.norm(n_dp) - 1.0) < 1e-12
         phi, theta = s[6], s[7]
@@ -200,7 +201,7 @@ def test_in_steady_wind_the_integral_brings_ground_speed_and_hold_offset_to_zero
 def test_integral_is_held_while_the_tilt_limit_holds_and_stays_within_it(vehicle):
     """Random states, stepped one after another through one integral: a step with the command at
     the tilt limit leaves it exactly as it was; every other adds a_pd period / Ti; |a_I| <= max_accel."""
-    hold = PositionHold(integral_time_s=0.5)  # fast, so that it reaches its limit within the test
+    hold = PositionHold(integral_time_s=0.5, max_tilt_rad=0.2)  # fast: it reaches its limit within the test
     target = Target(100.0, 0.0, 0.0, 0.0)
     p = hold.packed(target.x_m, target.y_m, vehicle.gravity_mps2)
     amax = hold.max_accel_mps2(vehicle.gravity_mps2)
@@ -213,7 +214,8 @@ def test_integral_is_held_while_the_tilt_limit_holds_and_stays_within_it(vehicle
         before = integral.copy()
         c = kinematics.rotation_body_to_ned(*s[6:9])
         a_pd = hold.kp * (-s[9:11]) - hold.kd * (c @ s[0:3])[:2]
-        kinematics.thrust_direction_in_body(s, *p, 0.01, integral)
+        a_pd *= min(1.0, hold.max_pd_accel_mps2(vehicle.gravity_mps2) / np.linalg.norm(a_pd))
+        kinematics.thrust_direction_in_body(s, *p[:7], 0.01, integral, p[7])
         if np.linalg.norm(a_pd + before) > amax:
             saturated += 1
             np.testing.assert_array_equal(integral, before)
@@ -277,6 +279,7 @@ def test_dp_collective_trim_is_held_while_the_rotors_are_at_full_thrust(vehicle)
     (lambda: PositionHold(integral_time_s=float("nan")), "integral_time_s"),
     (lambda: PositionHold(damping=0.2, integral_time_s=0.5), "integral_time_s"),  # unstable: Routh
     (lambda: PositionHold(max_tilt_rad=0.6), "max_tilt_rad"),
+    (lambda: PositionHold(max_tilt_rad=0.1), "max_pd_tilt_rad"),
     (lambda: PositionHold(damping=-1.0), "damping"),
     (lambda: CollectiveTrim(gain_per_s3=-0.1), "gain_per_s3"),
     (lambda: CollectiveTrim(max_mps2=float("inf")), "max_mps2"),

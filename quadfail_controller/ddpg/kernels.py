@@ -30,7 +30,7 @@ import numpy as np
 from numba import prange
 
 import quadfail_sim.simulator  # noqa: F401  (picks numba's threading layer before our parallel kernel runs)
-from quadfail_controller.position_hold import GRAVITY, KD, KI, KP, MAX_ACCEL, TARGET_X, TARGET_Y
+from quadfail_controller.position_hold import GRAVITY, KD, KI, KP, MAX_ACCEL, PD_MAX_ACCEL, TARGET_X, TARGET_Y
 from quadfail_core.compiled import njit
 from quadfail_core.kinematics import thrust_direction_in_body, up_in_body
 from quadfail_core.state import N_STATES
@@ -68,7 +68,8 @@ def _features(s, target_alt, sd, det, offset, scale, clip, out, hold=None, integ
         out[2] = nz
     else:
         b0, b1, b2 = thrust_direction_in_body(s, hold[TARGET_X], hold[TARGET_Y], hold[KP], hold[KD],
-                                              hold[MAX_ACCEL], hold[GRAVITY], hold[KI], period, integral)
+                                              hold[MAX_ACCEL], hold[GRAVITY], hold[KI], period, integral,
+                                              hold[PD_MAX_ACCEL])
         out[0] = b0 * sd[0]
         out[1] = b1 * sd[1]
         out[2] = b2 * sd[2]

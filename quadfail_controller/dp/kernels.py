@@ -114,8 +114,8 @@ def policy_sweep(value, reward, base, frac, offsets, gamma, n_actions, policy, n
 # --- the in-flight law -----------------------------------------------------------------------------
 # Layout of the packed parameter vector the law reads.
 (MASS, GRAVITY, THRUST_CONST, THRUST_MAX, SPEED_MIN, SPEED_MAX, MIN_VERTICAL, TARGET_ALTITUDE,
- TARGET_X, TARGET_Y, HOLD_KP, HOLD_KD, HOLD_MAX_ACCEL, HOLD_KI, ALT_KI, ALT_I_MAX) = range(16)
-FRAMES = 16  # then 4 frames (one per physical failed rotor) of FRAME_SIZE numbers each
+ TARGET_X, TARGET_Y, HOLD_KP, HOLD_KD, HOLD_MAX_ACCEL, HOLD_KI, ALT_KI, ALT_I_MAX, HOLD_PD_MAX_ACCEL) = range(17)
+FRAMES = 17  # then 4 frames (one per physical failed rotor) of FRAME_SIZE numbers each
 FRAME_SIZE = 15  # valid, det, S (9, row-major), roles a, b, opposite, failed (4)
 N_LAW = FRAMES + 4 * FRAME_SIZE
 N_MEMORY = 3  # per-vehicle state of the law: the position loop's integral (x, y), the collective trim
@@ -201,7 +201,7 @@ def dp_law(s, failed, p, att_f, att_i, alt_f, alt_i, out, work, memory, period):
     up0, up1, up2 = up_in_body(s[6], s[7])  # the true world up in body axes (not d)
     climb = s[0] * up0 + s[1] * up1 + s[2] * up2
     nb0, nb1, nb2 = thrust_direction_in_body(s, p[TARGET_X], p[TARGET_Y], p[HOLD_KP], p[HOLD_KD], p[HOLD_MAX_ACCEL],
-                                             p[GRAVITY], p[HOLD_KI], period, memory)
+                                             p[GRAVITY], p[HOLD_KI], period, memory, p[HOLD_PD_MAX_ACCEL])
     m = f + 2
     n0 = p[m] * nb0 + p[m + 1] * nb1 + p[m + 2] * nb2  # table frame: n = S n_body, omega = det S omega_body
     n1 = p[m + 3] * nb0 + p[m + 4] * nb1 + p[m + 5] * nb2

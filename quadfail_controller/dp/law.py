@@ -50,6 +50,7 @@ def law_params(vehicle: Vehicle, target_altitude_m: float = 0.0, frames: dict[in
     p[kernels.TARGET_X], p[kernels.TARGET_Y] = target_xy_m
     p[kernels.HOLD_KP], p[kernels.HOLD_KD], p[kernels.HOLD_KI] = hold.kp, hold.kd, hold.ki
     p[kernels.HOLD_MAX_ACCEL] = hold.max_accel_mps2(vehicle.gravity_mps2)
+    p[kernels.HOLD_PD_MAX_ACCEL] = hold.max_pd_accel_mps2(vehicle.gravity_mps2)
     p[kernels.ALT_KI], p[kernels.ALT_I_MAX] = trim.gain_per_s3, trim.max_mps2
     for rotor, frame in (frames or {}).items():
         f = kernels.FRAMES + (rotor - 1) * kernels.FRAME_SIZE
