@@ -6,30 +6,37 @@ neither knows position. Nothing in the attitude dynamics knows which world direc
 n' = -w x n holds for any fixed world vector. So in flight each law is handed n = C^T d instead, d a
 desired thrust direction tilted toward where the vehicle should accelerate:
 
-    a_xy = Kp (target_xy - xy) - Kd v_xy       (world NED; v = C v_body)
-    |a_xy| <= g tan(max_tilt)                  (direction kept)
-    d = (a_x, a_y, -g) / |(a_x, a_y, -g)|
+    a_pd = Kp (target_xy - xy) - Kd v_xy       (world NED; v = C v_body), |a_pd| <= g tan(max_pd_tilt)
+    a_I' = a_pd / Ti                           (only while a is inside its limit; |a_I| <= g tan(max_tilt))
+    a = a_pd + a_I,  |a| <= g tan(max_tilt)    (direction kept)
+    d = (a_x, a_y, -g) / |.|
 
 The collective is still set from the true tilt (DP: m (g + a_z) / cos(tilt); DDPG: its climb-rate
 and altitude features read the true 'up'), so once the thrust axis is on d the horizontal force is
-m g tan(tilt(d)) = m a_xy and the translation is a double integrator closed by a PD law: natural
-frequency sqrt(Kp), damping Kd / (2 sqrt(Kp)). Position errors and d are world-frame; the symmetry
-frame S of the lost rotor is a body-frame map applied to C^T d exactly as it was to the true up.
-Both laws' kernels compute d with the one compiled `quadfail_core.kinematics.thrust_direction_in_body`.
+m g tan(tilt(d)) = m a and the translation is a double integrator closed by a PD law (natural
+frequency sqrt(Kp), damping Kd / (2 sqrt(Kp))) whose integral learns the PD's steady demand: a steady
+wind leaves no offset. Position errors and d are world-frame; the symmetry frame S of the lost rotor
+is a body-frame map applied to C^T d exactly as it was to the true up. Both laws' kernels compute d
+with the one compiled `quadfail_core.kinematics.thrust_direction_in_body`; a_I is per-vehicle
+memory of the controller (`memory`), zeroed by `reset`.
 
-Choices (`PositionHold`):
+Choices (`PositionHold`; the design argument and the drag figures are in docs/controllers.md,
+"Position hold in wind"):
 - natural_frequency_radps 0.8: the DP attitude table puts the thrust axis on a stepped d within
-  about 0.1 s (measured: a 0.12 rad step of d in the settled three-rotor hover, 90 % in 0.1 s, then
-  +-0.01 rad ringing at the spin rate), a bandwidth of ~10-20 rad/s; the outer loop stays 10-20 times
-  slower (cascade separation) and still brings a 5 m/s start back within 0.3 m of the fault point
-  in 10 s.
+  about 0.1 s (a bandwidth of ~10-20 rad/s); the outer loop stays 10-20 times slower (cascade
+  separation) and still brings a 5 m/s start back within 0.3 m of the fault point in 10 s.
 - damping 1.0: critical, no overshoot of the hold point on the linear part of the loop.
-- max_tilt_rad 0.2 (11.5 deg, |a| <= 1.99 m/s^2): inside the DP table's tilt grid (+-0.7, nodes at
-  0.12 and 0.23) and the DDPG training starts (roll, pitch +-0.45 rad), and the collective rises only
-  1 / cos(0.2) - 1 = 2 % for it against the hummingbird's three-rotor margin of 1.8. A lower limit
-  (0.12-0.15) holds as well but brakes a 5 m/s start later (DP: up to 0.6 m of hold error on Table 3
-  and 2.1 m on random_1000, against 0.25 and 0.8).
-natural_frequency_radps = 0 (`NO_HOLD`) turns the loop off: d = up, each law exactly as before.
+- integral_time_s 4: the integral of the PD output rather than of the error, so a critically damped
+  return from the fault transient integrates to ~0 (no overshoot after the ~10 m excursion of a
+  +-20 % plant; integrating e instead gave 3.3 m of hold error there); poles -0.22, -0.69 +- 0.51j.
+- max_tilt_rad 0.35 (|a| <= 3.58 m/s^2): the hummingbird needs 0.23 rad to hold against 9 m/s (0.13
+  at 6 m/s), the old 0.2 did not reach it; inside the DP table's tilt grid (+-0.7) and the DDPG
+  training starts (+-0.45); the collective rises 1 / cos(0.35) - 1 = 6.5 %.
+- max_pd_tilt_rad 0.2: what a position error alone may ask, as before the integral existed: the
+  fault transient's large errors stay at 0.2 rad (ddpg at 20 ms delay lost 57 % of its runs with the
+  PD part allowed 0.35); the integral, which carries the steady drag, adds the rest.
+natural_frequency_radps = 0 (`NO_HOLD`) turns the loop off: d = up, each law exactly as before;
+integral_time_s = 0 gives the PD loop.
 """
 
 from __future__ import annotations
