@@ -2,6 +2,7 @@
 `quadfail envelope` (quadfail_eval/envelope.py)."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -44,6 +45,13 @@ def test_the_realistic_suite_loads_and_each_group_is_what_the_issue_asks():
     assert scenarios["realistic/f450"].vehicle == "f450"
     goal = scenarios["realistic/goal"]
     assert goal.wind.turbulence == "moderate" and goal.delay.state_periods == 1 and goal.plant.uncertain
+    # the same condition with the delay compensated: the same starts, plants and turbulence
+    compensated = scenarios["realistic/goal_compensated"]
+    assert compensated.delay == replace(goal.delay, compensate=True) and not goal.delay.compensate
+    assert (compensated.seed, compensated.faults, compensated.runs) == (goal.seed, goal.faults, goal.runs)
+    assert repr(compensated.wind) == repr(goal.wind)
+    assert [(u.field, u.absolute) for u in compensated.plant.uncertainty] == [
+        (u.field, u.absolute) for u in goal.plant.uncertainty]
 
 
 def _run(**changes) -> RunMetrics:

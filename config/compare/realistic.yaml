@@ -2,7 +2,7 @@
 # group, each on the hummingbird hovering at 100 m that loses a propeller at 1 s (config/scenarios/realistic/,
 # 30 s per run), one condition per group: wind with moderate turbulence, every plant parameter uncertain,
 # the CG off centre, delays (the 20 ms one also compensated by prediction), each of the four rotors, the
-# low-margin f450, and issue 12 item 6's combined condition. `--runs N` caps every scenario file at N runs (the rotor group has four files of
+# low-margin f450, and issue 12 item 6's combined condition (also with the delay compensated). `--runs N` caps every scenario file at N runs (the rotor group has four files of
 # 250: 4 N) for a quick look. The results are in docs/results.md ("The realistic suite").
 name: realistic
 description: wind and turbulence, parameter uncertainty, CG offset, delays, every rotor, the low-margin vehicle
@@ -23,3 +23,4 @@ groups:
   - {name: rotors 1-4, scenarios: ["realistic/rotor*"]}
   - {name: f450, scenarios: [realistic/f450]}
   - {name: goal (item 6), scenarios: [realistic/goal]}
+  - {name: goal compensated, scenarios: [realistic/goal_compensated]}
