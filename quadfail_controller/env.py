@@ -28,6 +28,17 @@ Episode
   reset        hover at the target (`initial_state` overrides some states, `randomize` draws some
                uniformly with the env's `np_random`), rotors at the four-rotor hover speed, health as
                the fault schedule has it at t = 0.
+  domain       (domain randomisation, each off by default, and then nothing about the env changes)
+               `uncertainty` draws each episode's plant around the vehicle file with the scenarios'
+               `uncertainty:` machinery (`quadfail_core.plant_params`; one draw per vehicle and reset,
+               seeded from the env's `np_random`, so deterministic given the reset seed). The
+               controller's model, the action Box and the reward stay the vehicle file's: the agent
+               meets plants it does not know, as in flight. `wind` is the plant's air (a scenario's
+               `wind:`, `quadfail_sim.wind`; the turbulence streams are re-seeded at each full reset
+               from `np_random` and run on across the episodes of each vehicle). `delay` holds the
+               observation back `state_periods` control periods and the command `command_periods`
+               (a scenario's `delay:`; a new episode starts its lines at its first observation and the
+               plant's hover speed, as the scenario runner does).
   terminated   the vehicle reached the ground or tumbled (`BatchSimulator.termination != 0`).
   truncated    the episode reached `duration_s`.
   reward       `reward(state, action, next_state, target)` on the true (noise-free) states, see
@@ -61,12 +72,16 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from quadfail_controller.reward import Reward, get_reward
+from quadfail_core.delay import DelaySpec
 from quadfail_core.faults import FaultSchedule, RotorFault
+from quadfail_core.plant_params import PlantModel
 from quadfail_core.state import INDEX, N_ROTORS, N_STATES, PSI, STATE_NAMES, XN, YN, ZN, altitude
 from quadfail_core.target import Target
 from quadfail_core.vehicle import Vehicle, load_vehicle
+from quadfail_core.wind import WindSpec
 from quadfail_core.wire import observation_from_state
-from quadfail_sim.simulator import DEFAULT_STEP_S, FLYING, TERMINATION_NAMES, BatchSimulator
+from quadfail_sim.simulator import DEFAULT_STEP_S, FLYING, TERMINATION_NAMES, BatchSimulator, pack_vehicle
+from quadfail_sim.wind import scenario_wind
 
 ENV_ID = "QuadFail-v0"
 DEFAULT_FAULTS = (RotorFault(rotor=4, time_s=0.0, effectiveness=0.0),)  # the paper's case
@@ -101,6 +116,42 @@ def reset_vehicles(sim: BatchSimulator, mask, state, rotor_speed=None, effective
     sim.saturated_commands[mask] = 0
 
 
+def set_plants(sim: BatchSimulator, mask, vehicles: Sequence[Vehicle]) -> None:
+    """Give the vehicles where `mask` is True new plants, one each (K = mask.sum() of them), in a
+    simulator built with one plant per vehicle. (Against BatchSimulator's internals, like reset_vehicles.)"""
+    idx = np.flatnonzero(np.asarray(mask, dtype=bool).reshape(sim.n))
+    if len(sim.vehicles) != sim.n or len(vehicles) != len(idx):
+        raise ValueError(f"need a simulator with one plant per vehicle and {len(idx)} plants, got "
+                         f"{len(sim.vehicles)} of {sim.n} and {len(vehicles)}")
+    for i, v in zip(idx, vehicles, strict=True):
+        sim.vehicles[i] = v
+        sim.params[i] = pack_vehicle(v)
+    sim.vehicle = sim.vehicles[0]
+    limits = np.array([[v.rotor_speed_min_radps, v.rotor_speed_max_radps] for v in sim.vehicles])
+    sim._speed_limits = (limits[0, 0], limits[0, 1]) if sim.n == 1 else (limits[:, :1], limits[:, 1:])
+
+
+class _DelayRing:
+    """A transport delay of `depth` periods per vehicle: `push` returns what was pushed `depth` pushes
+    ago; `fill` sets the pending entries of some vehicles (an episode's start). Depth 0 hands x back."""
+
+    def __init__(self, depth: int, n: int, dim: int):
+        self.depth = depth
+        self.ring = np.zeros((depth, n, dim))
+        self.index = 0  # slot of the oldest entry
+
+    def push(self, x: np.ndarray) -> np.ndarray:
+        if self.depth == 0:
+            return x
+        out = self.ring[self.index].copy()
+        self.ring[self.index] = x
+        self.index = (self.index + 1) % self.depth
+        return out
+
+    def fill(self, mask: np.ndarray, x: np.ndarray) -> None:
+        self.ring[:, mask] = x
+
+
 def fault_health(schedule: FaultSchedule, time_s) -> np.ndarray:
     """(N, 4) rotor health at N per-vehicle times: `FaultSchedule.health_at` batched over vehicles
     (the loop runs over faults, in time order, not over vehicles)."""
@@ -124,11 +175,21 @@ class _Batch:
     that a vector env and N single envs run the same code."""
 
     def __init__(self, n, vehicle, faults, target, control_period_s, step_s, duration_s, reward,
-                 initial_state, randomize, observation_noise_std, tell_fault, terminal_reward):
+                 initial_state, randomize, observation_noise_std, tell_fault, terminal_reward,
+                 uncertainty=None, wind=None, delay=None):
         self.vehicle = load_vehicle(vehicle) if not isinstance(vehicle, Vehicle) else vehicle
         self.schedule = FaultSchedule(DEFAULT_FAULTS if faults is None else tuple(faults))
         self.target = target if target is not None else Target()
-        self.sim = BatchSimulator(self.vehicle, n, step_s)
+        self.uncertainty = uncertainty if uncertainty is not None else PlantModel()
+        if not isinstance(self.uncertainty, PlantModel) or self.uncertainty.overrides:
+            raise ValueError("uncertainty must be a PlantModel of uncertainty: spreads only (no plant: overrides)")
+        self.wind = wind if wind is not None else WindSpec()
+        self.delay = delay if delay is not None else DelaySpec()
+        field = scenario_wind(self.wind, self.target.altitude_m, step_s, 0, n)  # seeded at each full reset
+        # One plant per vehicle where each episode draws its own; one shared plant otherwise (as before).
+        plants = [self.vehicle] * n if self.uncertainty.uncertain else self.vehicle
+        self.sim = BatchSimulator(plants, n, step_s, wind=field)
+        self.plant_seeds = np.zeros(n, dtype=np.int64)  # each vehicle's current plant draw (get_state)
         self.substeps = round(control_period_s / step_s)
         if self.substeps < 1 or abs(self.substeps * step_s - control_period_s) > 1e-9 * control_period_s:
             raise ValueError(f"control period {control_period_s} s is not a whole number of {step_s} s steps")
@@ -168,6 +229,12 @@ class _Batch:
 
         self.start_steps = np.zeros(n, dtype=np.int64)  # sim.steps when each vehicle's episode began
         self.periods = np.zeros(n, dtype=np.int64)  # control periods flown in the episode
+        self.state_delay = _DelayRing(self.delay.state_periods, n, self.observation_space.shape[0])
+        self.command_delay = _DelayRing(self.delay.command_periods, n, N_ROTORS)
+
+    def draw_plants(self, seeds: np.ndarray) -> list[Vehicle]:
+        """The plants of the given draws: run 0 of the uncertainty model seeded by each."""
+        return [self.uncertainty.of_run(self.vehicle, int(s), 0) for s in seeds]
 
     @property
     def n(self) -> int:
@@ -187,12 +254,27 @@ class _Batch:
         for i, value in override.items():
             state[:, i] = float(value)
         health = fault_health(self.schedule, np.zeros(k))
+        # Domain draws after the state draws: without them the generator advances exactly as before.
+        if self.uncertainty.uncertain:
+            self.plant_seeds[mask] = rng.integers(0, 2**63 - 1, size=k)
+            set_plants(self.sim, mask, self.draw_plants(self.plant_seeds[mask]))
         if mask.all():
+            if self.sim.wind is not None:
+                self.sim.wind.seed = int(rng.integers(0, 2**63 - 1))  # sim.reset re-seeds every stream
             self.sim.reset(state, effectiveness=health)
         else:
             reset_vehicles(self.sim, mask, state, effectiveness=health)
         self.start_steps[mask] = self.sim.steps
         self.periods[mask] = 0
+        if self.delay.command_periods:
+            self.command_delay.fill(mask, self.sim.rotor_speed[mask])
+
+    def first_observation(self, rng: np.random.Generator, mask: np.ndarray | None = None) -> np.ndarray:
+        """(K, obs) the first observation of a new episode, which also fills its state delay line."""
+        obs = self.observe(rng, mask)
+        if self.delay.state_periods:
+            self.state_delay.fill(np.ones(self.n, dtype=bool) if mask is None else mask, obs)
+        return obs
 
     def step(self, action: np.ndarray):
         """Fly one control period; (reward, terminated, truncated, saturated), each (N,)."""
@@ -201,13 +283,17 @@ class _Batch:
         saturated = np.any((action < v.rotor_speed_min_radps) | (action > v.rotor_speed_max_radps), axis=1)
         self.sim.set_effectiveness(fault_health(self.schedule, self.time_s()))
         before = self.sim.state.copy()
-        self.sim.step(action, self.substeps * self.sim.step_s)
+        self.sim.step(self.command_delay.push(action), self.substeps * self.sim.step_s)
         self.periods += 1
         terminated = self.sim.termination != FLYING
         truncated = self.periods >= self.max_periods
         reward = np.asarray(self.reward(before, action, self.sim.state.copy(), self.target), dtype=np.float64)
         reward = reward.reshape(self.n) + self.terminal_reward * terminated
         return reward, terminated, truncated, saturated
+
+    def observe_delayed(self, rng: np.random.Generator) -> np.ndarray:
+        """(N, obs) what the agent receives after a step: the observation of `state_periods` ago."""
+        return self.state_delay.push(self.observe(rng))
 
     def observe(self, rng: np.random.Generator, mask: np.ndarray | None = None) -> np.ndarray:
         """(K, obs) fresh observations of the vehicles in mask (all if None)."""
@@ -265,15 +351,26 @@ class _BatchView:
     def get_state(self) -> dict[str, Any]:
         """Everything the env carries from one step to the next, as copies: the vehicles in flight (plant
         state and rotor speeds "x", health "eff", termination, touchdowns, saturated-command counts), the
-        plant clock, each vehicle's episode start and periods flown, and the env's random generator.
-        numpy arrays, ints and the generator's state dict; `set_state` puts it back, so a run stopped and
-        resumed from it steps on exactly as if it had not stopped (training checkpoints)."""
+        plant clock, each vehicle's episode start and periods flown, and the env's random generator;
+        with domain randomisation also each vehicle's plant draw, the turbulence filters and generators,
+        and the delay lines. numpy arrays, ints and the generator's state dict; `set_state` puts it back,
+        so a run stopped and resumed from it steps on exactly as if it had not stopped (training checkpoints)."""
         b, sim = self._batch, self._batch.sim
-        return {"x": sim._x.copy(), "eff": sim.effectiveness.copy(), "termination": sim.termination.copy(),
-                "td_time": sim.touchdown.time_s.copy(), "td_speed": sim.touchdown.vertical_speed_mps.copy(),
-                "saturated": sim.saturated_commands.copy(), "steps": int(sim.steps),
-                "start_steps": b.start_steps.copy(), "periods": b.periods.copy(),
-                "np_random": self.np_random.bit_generator.state}
+        state = {"x": sim._x.copy(), "eff": sim.effectiveness.copy(), "termination": sim.termination.copy(),
+                 "td_time": sim.touchdown.time_s.copy(), "td_speed": sim.touchdown.vertical_speed_mps.copy(),
+                 "saturated": sim.saturated_commands.copy(), "steps": int(sim.steps),
+                 "start_steps": b.start_steps.copy(), "periods": b.periods.copy(),
+                 "np_random": self.np_random.bit_generator.state}
+        if b.uncertainty.uncertain:
+            state["plant_seeds"] = b.plant_seeds.copy()
+        if sim.wind is not None:  # the generators as int64: torch has no uint64 tensors to checkpoint them in
+            state.update(wind_seed=int(sim.wind.seed), wind_state=sim.wind.state.copy(),
+                         wind_rng=sim.wind.rng.view(np.int64).copy())
+        for name, line in (("state_delay", b.state_delay), ("command_delay", b.command_delay)):
+            if line.depth:
+                state[name] = line.ring.copy()
+                state[f"{name}_index"] = int(line.index)
+        return state
 
     def set_state(self, state: Mapping[str, Any]) -> None:
         """Restore what `get_state` returned (of an env of the same configuration)."""
@@ -288,6 +385,17 @@ class _BatchView:
         b.start_steps[:] = state["start_steps"]
         b.periods[:] = state["periods"]
         self.np_random.bit_generator.state = state["np_random"]
+        if b.uncertainty.uncertain:
+            b.plant_seeds[:] = state["plant_seeds"]
+            set_plants(sim, np.ones(sim.n, dtype=bool), b.draw_plants(b.plant_seeds))
+        if sim.wind is not None:
+            sim.wind.seed = int(state["wind_seed"])
+            sim.wind.state[:] = state["wind_state"]
+            sim.wind.rng[:] = np.asarray(state["wind_rng"], dtype=np.int64).view(np.uint64)
+        for name, line in (("state_delay", b.state_delay), ("command_delay", b.command_delay)):
+            if line.depth:
+                line.ring[:] = state[name]
+                line.index = int(state[f"{name}_index"])
 
 
 class QuadFailEnv(_BatchView, gymnasium.Env):
@@ -306,6 +414,10 @@ class QuadFailEnv(_BatchView, gymnasium.Env):
         observation_noise_std: (12,) (or a scalar) std of Gaussian noise on the measured states.
         tell_fault: append the 4 rotor-health values to the observation.
         terminal_reward: added to the reward on the step that ends at the ground or tumbled.
+        uncertainty: a `PlantModel` of `uncertainty:` spreads (`plant_params.plant_model_from_dict`):
+            each episode flies its own plant drawn around the vehicle file; None: the vehicle file.
+        wind: a `WindSpec` (a scenario's `wind:`, `quadfail_core.wind.wind_from_fields`); None: still air.
+        delay: a `DelaySpec` (state and command periods; jitter is wall-clock only, ignored); None: none.
     """
 
     metadata = {"render_modes": []}  # noqa: RUF012  (gymnasium: an instance attribute with a class default)
@@ -316,12 +428,14 @@ class QuadFailEnv(_BatchView, gymnasium.Env):
                  initial_state: Mapping[str, float | None] | None = None,
                  randomize: Mapping[str, tuple[float, float]] | None = None,
                  observation_noise_std=None, tell_fault: bool = False, terminal_reward: float = 0.0,
+                 uncertainty: PlantModel | None = None, wind: WindSpec | None = None, delay: DelaySpec | None = None,
                  render_mode: str | None = None):
         if render_mode is not None:
             raise ValueError(f"QuadFailEnv does not render (render_mode must be None, got {render_mode!r})")
         self.render_mode = None
         self._batch = _Batch(1, vehicle, faults, target, control_period_s, step_s, duration_s, reward,
-                             initial_state, randomize, observation_noise_std, tell_fault, terminal_reward)
+                             initial_state, randomize, observation_noise_std, tell_fault, terminal_reward,
+                             uncertainty, wind, delay)
         self.observation_space = self._batch.observation_space
         self.action_space = self._batch.action_space
         self._all = np.ones(1, dtype=bool)
@@ -331,11 +445,11 @@ class QuadFailEnv(_BatchView, gymnasium.Env):
         super().reset(seed=seed)
         options = options or {}
         self._batch.reset(self._all, self.np_random, options.get("initial_state"))
-        return self._batch.observe(self.np_random)[0], _single(self._batch.info(np.zeros(1, dtype=bool)))
+        return self._batch.first_observation(self.np_random)[0], _single(self._batch.info(np.zeros(1, dtype=bool)))
 
     def step(self, action):
         reward, terminated, truncated, saturated = self._batch.step(action)
-        obs = self._batch.observe(self.np_random)[0]
+        obs = self._batch.observe_delayed(self.np_random)[0]
         return obs, float(reward[0]), bool(terminated[0]), bool(truncated[0]), _single(self._batch.info(saturated))
 
 
@@ -374,13 +488,15 @@ class QuadFailVectorEnv(_BatchView, VectorEnv):
                  control_period_s: float = 0.01, step_s: float = DEFAULT_STEP_S, duration_s: float = 60.0,
                  reward: str | Reward = "switched", initial_state: Mapping[str, float | None] | None = None,
                  randomize: Mapping[str, tuple[float, float]] | None = None, observation_noise_std=None,
-                 tell_fault: bool = False, terminal_reward: float = 0.0, render_mode: str | None = None):
+                 tell_fault: bool = False, terminal_reward: float = 0.0, uncertainty: PlantModel | None = None,
+                 wind: WindSpec | None = None, delay: DelaySpec | None = None, render_mode: str | None = None):
         if render_mode is not None:
             raise ValueError(f"QuadFailVectorEnv does not render (render_mode must be None, got {render_mode!r})")
         self.render_mode = None
         self.num_envs = int(num_envs)
         self._batch = _Batch(self.num_envs, vehicle, faults, target, control_period_s, step_s, duration_s,
-                             reward, initial_state, randomize, observation_noise_std, tell_fault, terminal_reward)
+                             reward, initial_state, randomize, observation_noise_std, tell_fault, terminal_reward,
+                             uncertainty, wind, delay)
         self.single_observation_space = self._batch.observation_space
         self.single_action_space = self._batch.action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -393,12 +509,12 @@ class QuadFailVectorEnv(_BatchView, VectorEnv):
         options = options or {}
         self._batch.reset(self._all, self.np_random, options.get("initial_state"))
         none = np.zeros(self.num_envs, dtype=bool)
-        return self._batch.observe(self.np_random), _with_masks(self._batch.info(none), self._all)
+        return self._batch.first_observation(self.np_random), _with_masks(self._batch.info(none), self._all)
 
     def step(self, actions):
         batch = self._batch
         reward, terminated, truncated, saturated = batch.step(actions)
-        obs = batch.observe(self.np_random)
+        obs = batch.observe_delayed(self.np_random)
         done = terminated | truncated
         info = batch.info(saturated)
         if done.any():
@@ -407,7 +523,7 @@ class QuadFailVectorEnv(_BatchView, VectorEnv):
                 final_obs[i] = obs[i].copy()
             final_info = _with_masks(info, done)
             batch.reset(done, self.np_random)
-            obs[done] = batch.observe(self.np_random, done)
+            obs[done] = batch.first_observation(self.np_random, done)
             info = batch.info(saturated & ~done)  # reset envs report their new episode's start
             info = _with_masks(info, self._all)
             info.update(final_obs=final_obs, _final_obs=done.copy(), final_info=final_info, _final_info=done.copy())

@@ -14,6 +14,12 @@ exploration noise, normalised states (fixed scales, `kernels.FEATURES`), and rew
   policy that already flies for a while instead of searching from a tumble.
 - A dense hover reward (`quadfail_controller.reward.HoverReward`) and a terminal penalty for a crash
   (ground or tumble): the paper's rewards are never positive, so without the penalty crashing early pays.
+- Domain randomisation, off by default (`uncertainty`, `wind`, `delay`, each a scenario section,
+  docs/scenarios.md): every training episode flies its own plant drawn around the vehicle file, in
+  turbulence, with transport delays, while the controller keeps the vehicle file's model, as in
+  flight. A policy trained on the one vehicle file meets a +-20 % plant outside everything it saw;
+  `eval_uncertainty`, `eval_wind` and `eval_delay` make the held-out evaluation (and so the choice of
+  the shipped policy) use such a condition too.
 - Many vehicles at once: `QuadFailVectorEnv` steps `num_envs` vehicles through one compiled
   simulator, so experience costs microseconds per transition; each vector step stores num_envs
   transitions and makes `updates_per_step` gradient updates.
@@ -27,7 +33,7 @@ exploration noise, normalised states (fixed scales, `kernels.FEATURES`), and rew
   scores the current actor rather than the trim it started from.
 
 Held-out evaluation: every `eval_every_updates` updates the deterministic policy flies `eval_runs`
-vehicles from initial states drawn with `eval_seed` (never used in training) through the same
+vehicles from initial states (and plants, turbulence) drawn with `eval_seed` (never used in training) through the same
 controller code as `quadfail eval` (`DDPGController`); training stops once the success rate (inside
 target +-band_m the whole run and, after the transient, inside +-eval_tight_band_m) reaches
 `target_success_rate` in `stop_consecutive` evaluations in a row, and ships that policy. Otherwise it
@@ -70,11 +76,15 @@ from quadfail_controller.env import QuadFailVectorEnv
 from quadfail_controller.position_hold import NO_HOLD
 from quadfail_controller.reward import HoverReward, get_reward
 from quadfail_controller.symmetry import CANONICAL_ROTOR
+from quadfail_core.delay import DelaySpec, delay_from_value
 from quadfail_core.errors import ConfigError
 from quadfail_core.faults import RotorFault
+from quadfail_core.fields import Fields
+from quadfail_core.plant_params import PlantModel, plant_model_from_dict
 from quadfail_core.state import INDEX, N_ROTORS, ZN
 from quadfail_core.target import Target
 from quadfail_core.vehicle import Vehicle, load_vehicle
+from quadfail_core.wind import WindSpec, wind_from_fields
 
 PAPER_EPISODE_S = 170.0  # the paper's DDPG episode length, for "episode equivalents"
 PAPER_EPISODES = 130_000
@@ -111,6 +121,12 @@ class Config:
     reward: str = "hover"
     reward_params: dict = field(default_factory=dict)
     terminal_reward: float = -400.0  # on the step that reaches the ground or tumbles: worse than any flight
+    # domain randomisation, each a scenario section (docs/scenarios.md); empty: off (the vehicle file in
+    # still air, no delay). uncertainty: each episode's plant, e.g. {mass_kg: {uniform: 0.2}, ...};
+    # wind: e.g. {turbulence: moderate}; delay: {state_periods: 1, command_periods: 1}
+    uncertainty: dict = field(default_factory=dict)
+    wind: dict = field(default_factory=dict)
+    delay: dict = field(default_factory=dict)
     # DDPG
     gamma: float = 0.99
     n_step: int = 10  # n-step returns (1: the plain DDPG target r + gamma Q')
@@ -139,6 +155,9 @@ class Config:
     eval_seed: int = 9001
     eval_duration_s: float = 30.0
     eval_randomize: dict = field(default_factory=lambda: dict(TABLE3_RANGES))
+    eval_uncertainty: dict = field(default_factory=dict)  # the evaluation's condition, as the three above
+    eval_wind: dict = field(default_factory=dict)
+    eval_delay: dict = field(default_factory=dict)
     eval_transient_s: float = 10.0
     eval_band_m: float = 10.0
     eval_tight_band_m: float = 0.5
@@ -204,9 +223,21 @@ class Config:
                 raise ConfigError(f"{source}: field 'reward_params': {exc}") from None
         if min(self.actor_hidden + self.critic_hidden, default=1) < 1 or not self.actor_hidden:
             raise ConfigError(f"{source}: hidden layer sizes must be positive")
+        domain(self, "", source)
+        domain(self, "eval_", source)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+
+def domain(cfg: Config, prefix: str = "", source: str = "<config>") -> tuple[PlantModel, WindSpec, DelaySpec]:
+    """The training's (prefix "") or the evaluation's ("eval_") uncertainty, wind and delay, parsed as
+    a scenario's sections (errors name the field)."""
+    uncertainty, wind, delay = (getattr(cfg, prefix + name) for name in ("uncertainty", "wind", "delay"))
+    plant = plant_model_from_dict(f"{source} ({prefix}uncertainty)", None, uncertainty)
+    spec = wind_from_fields(Fields(source, {prefix + "wind": wind}, "", {prefix + "wind"}), prefix + "wind")
+    lag = delay_from_value(source, delay, 1.0 / cfg.control_rate_hz, prefix + "delay") if delay else DelaySpec()
+    return plant, spec, lag
 
 
 # ----------------------------------------------------------------------------------------------
@@ -430,23 +461,27 @@ class EvalResult:
 
 
 def make_env(cfg: Config, vehicle: Vehicle, n: int, duration_s: float,
-             randomize: dict[str, list[float]]) -> QuadFailVectorEnv:
+             randomize: dict[str, list[float]], prefix: str = "") -> QuadFailVectorEnv:
+    """The training's env (prefix "") or the evaluation's ("eval_"), with that domain randomisation."""
     alt = cfg.target_altitude_m
+    plant, wind, delay = domain(cfg, prefix)
     nominal = {name: 0.0 for name in INDEX}
     nominal["Zn"] = -alt
     absolute = {k: (nominal[k] + lo, nominal[k] + hi) for k, (lo, hi) in randomize.items()}
     return QuadFailVectorEnv(
         num_envs=n, vehicle=vehicle, faults=[RotorFault(rotor=CANONICAL_ROTOR, time_s=0.0, effectiveness=0.0)],
         target=Target(altitude_m=alt), control_period_s=1.0 / cfg.control_rate_hz, duration_s=duration_s,
-        reward=make_reward(cfg), initial_state={"Zn": -alt}, randomize=absolute, terminal_reward=cfg.terminal_reward)
+        reward=make_reward(cfg), initial_state={"Zn": -alt}, randomize=absolute, terminal_reward=cfg.terminal_reward,
+        uncertainty=plant, wind=wind, delay=delay)
 
 
 def evaluate(policy: Policy, cfg: Config, vehicle: Vehicle, runs: int | None = None, duration_s: float | None = None,
              seed: int | None = None) -> EvalResult:
-    """Fly `runs` vehicles once each from held-out initial states, through the flight controller code."""
+    """Fly `runs` vehicles once each from held-out initial states, through the flight controller code
+    (which models the vehicle file, whatever plant `eval_uncertainty` draws)."""
     runs = runs or cfg.eval_runs
     duration_s = duration_s or cfg.eval_duration_s
-    env = make_env(cfg, vehicle, runs, duration_s, cfg.eval_randomize)
+    env = make_env(cfg, vehicle, runs, duration_s, cfg.eval_randomize, "eval_")
     target = env.target
     # Training scores the policy as it was trained, without the position-hold loop of flight: the loop
     # needs a policy that already hovers, and the shipped policy's reproducibility depends on this.
