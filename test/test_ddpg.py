@@ -79,10 +79,18 @@ def test_short_training_improves_held_out_return(tmp_path):
     assert meta["vehicle"]["name"] == "hummingbird" and meta["reward"]["name"] == "hover"
 
 
-def test_resume_continues_exactly(tmp_path):
-    """Stop half-way, resume: the same policy as one uninterrupted run."""
+# Domain randomisation as in config/ddpg/dr.yaml, a few fields of it.
+DR = dict(uncertainty={"mass_kg": {"uniform": 0.2}, "inertia_xx": {"uniform": 0.2},
+                       "cg_offset_m": {"uniform": 0.01, "absolute": True}},
+          wind={"turbulence": "moderate"}, delay={"state_periods": 1, "command_periods": 1})
+
+
+@pytest.mark.parametrize("domain", [{}, dict(DR, episode_s=0.5)], ids=["plain", "randomised"])
+def test_resume_continues_exactly(tmp_path, domain):
+    """Stop half-way, resume: the same policy as one uninterrupted run (with domain randomisation too:
+    the plants, turbulence and delay lines in flight are checkpointed; 0.5 s episodes draw new plants)."""
     steps = 16 * 200
-    base = dict(FAST, num_envs=16, learning_starts=1_000, actor_warmup_updates=50, n_step=3)
+    base = dict(FAST, num_envs=16, learning_starts=1_000, actor_warmup_updates=50, n_step=3, **domain)
     full = train(Config.from_dict(dict(base, total_env_steps=steps)), tmp_path / "full", progress=False,
                  initial_eval=False, echo=lambda *a: None)
     train(Config.from_dict(dict(base, total_env_steps=steps // 2)), tmp_path / "split", progress=False,
@@ -110,6 +118,37 @@ def test_config_refuses_unknown_and_mistyped_keys():
     assert Config.from_dict({"reward": "switched"}).reward == "switched"  # the paper's reward switching
     shipped = Path(__file__).resolve().parent.parent / "config" / "ddpg" / "default.yaml"
     Config.from_yaml(shipped)
+
+
+@pytest.mark.parametrize("changes, field", [
+    ({"uncertainty": {"mass_kg": {"uniform": 1.5}}}, "uncertainty.mass_kg"),
+    ({"uncertainty": {"mass": {"uniform": 0.1}}}, "uncertainty.mass"),
+    ({"eval_uncertainty": {"thrust_constant": {"uniform": -0.1}}},
+     r"\(eval_uncertainty\).*uncertainty.thrust_constant"),
+    ({"wind": {"turbulence": "strong"}}, "wind.turbulence"),
+    ({"eval_wind": {"velocity_mps": [1.0, 2.0]}}, "eval_wind.velocity_mps"),
+    ({"delay": {"state_periods": -1}}, "delay.state_periods"),
+    ({"eval_delay": {"command_periods": 0.5}}, "eval_delay.command_periods"),
+    ({"delay": {"lag": 1}}, "delay.lag"),
+    ({"wind": "moderate"}, "wind"),
+])
+def test_config_refuses_bad_randomisation_naming_the_field(changes, field):
+    with pytest.raises(ValueError, match=field):
+        Config.from_dict(changes)
+
+
+def test_randomised_evaluation_flies_its_condition():
+    """eval_uncertainty/eval_wind/eval_delay change the held-out evaluation (the shipped policy's
+    choice) and nothing else; the training config with them parses."""
+    Config.from_yaml(Path(__file__).resolve().parent.parent / "config" / "ddpg" / "dr.yaml")
+    policy = load_policy(shipped_policy_path())
+    short = dict(eval_runs=16, eval_duration_s=4.0, eval_transient_s=2.0)
+    plain = evaluate(policy, Config.from_dict(short), HUMMINGBIRD)
+    assert plain == evaluate(policy, Config.from_dict(dict(short, **DR)), HUMMINGBIRD)  # the training's condition
+    hard = {"eval_uncertainty": {"mass_kg": {"uniform": 0.5}}, "eval_delay": {"state_periods": 3, "command_periods": 3}}
+    randomised = evaluate(policy, Config.from_dict(dict(short, **hard)), HUMMINGBIRD)
+    assert randomised != plain and randomised.mean_return < plain.mean_return
+    assert randomised == evaluate(policy, Config.from_dict(dict(short, **hard)), HUMMINGBIRD)  # the same draws
 
 
 def test_n_step_transitions():

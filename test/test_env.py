@@ -14,10 +14,13 @@ from quadfail_controller.base import Observation
 from quadfail_controller.baseline import BaselineController
 from quadfail_controller.env import ENV_ID, QuadFailEnv, QuadFailVectorEnv, fault_health, reset_vehicles
 from quadfail_controller.reward import REWARDS, AltitudeRateReward, SwitchedReward, get_reward
+from quadfail_core.delay import DelaySpec
 from quadfail_core.faults import FaultSchedule, RotorFault
+from quadfail_core.plant_params import plant_model_from_dict
 from quadfail_core.state import N_STATES, ZN, R
 from quadfail_core.target import Target
 from quadfail_core.vehicle import load_vehicle
+from quadfail_core.wind import WindSpec
 from quadfail_sim.simulator import BatchSimulator
 
 # What check_env says about spaces we chose on purpose (module docstring): unbounded states, rad/s actions.
@@ -36,7 +39,10 @@ def _check(env):
 
 
 @pytest.mark.parametrize("kwargs", [{}, {"tell_fault": True, "observation_noise_std": 0.01,
-                                         "randomize": {"phi": (-0.1, 0.1), "Zn": (-101.0, -99.0)}}])
+                                         "randomize": {"phi": (-0.1, 0.1), "Zn": (-101.0, -99.0)}},
+                                    {"uncertainty": plant_model_from_dict("<t>", None, {"mass_kg": {"uniform": 0.2}}),
+                                     "wind": WindSpec(turbulence="light"),
+                                     "delay": DelaySpec(state_periods=1, command_periods=1)}])
 def test_check_env_passes(kwargs):
     env = gym.make(ENV_ID, **kwargs)
     _check(env.unwrapped)
@@ -248,3 +254,132 @@ def test_reset_vehicles_leaves_the_others_alone():
     np.testing.assert_array_equal(sim.effectiveness[:, 3], [1.0, 0.0, 1.0])
     with pytest.raises(ValueError):
         reset_vehicles(sim, [True, False, False], new, effectiveness=[[2.0, 1.0, 1.0, 1.0]])
+
+
+# ----------------------------------------------------------------------------------------------
+# Domain randomisation: per-episode plants, turbulence, delays
+# ----------------------------------------------------------------------------------------------
+
+HB = load_vehicle("hummingbird")
+PLUS_MINUS_20 = plant_model_from_dict("<test>", None, {"mass_kg": {"uniform": 0.2}, "thrust_constant": {"uniform": 0.2},
+                                                       "cg_offset_m": {"uniform": 0.01, "absolute": True}})
+
+
+def _plants(env):
+    return np.array([[v.mass_kg, v.thrust_constant] for v in env.simulator.vehicles])
+
+
+def test_uncertainty_draws_a_plant_per_episode_within_the_range_seeded():
+    env = QuadFailVectorEnv(num_envs=8, vehicle=HB, target=LOW, duration_s=0.05, uncertainty=PLUS_MINUS_20)
+    env.reset(seed=5)
+    first = _plants(env)
+    assert len(np.unique(first[:, 0])) == 8  # every vehicle its own plant
+    ratio = first / [HB.mass_kg, HB.thrust_constant]
+    assert np.all((ratio >= 0.8) & (ratio <= 1.2)) and ratio.min() < 0.95 and ratio.max() > 1.05
+    cg = np.array([v.cg_offset_m for v in env.simulator.vehicles])
+    assert np.all(np.abs(cg) <= 0.01) and np.any(cg != 0.0)
+    # the plants fly: each vehicle starts at its own plant's hover speed and its params row is its plant's
+    hover_radps = [v.hover_rotor_speed_radps for v in env.simulator.vehicles]
+    np.testing.assert_allclose(env.simulator.rotor_speed[:, 0], hover_radps)
+    assert len(np.unique(env.simulator.params[:, 0])) == 8
+    # a new episode draws a new plant (duration 0.05 s: every vehicle restarts on the 5th step)
+    hover = np.full((8, 4), HB.hover_rotor_speed_radps)
+    for _ in range(4):
+        env.step(hover)
+    np.testing.assert_array_equal(_plants(env), first)
+    env.step(hover)
+    again = _plants(env)
+    assert np.all(again != first)
+    assert np.all((again / [HB.mass_kg, HB.thrust_constant] >= 0.8) & (again / [HB.mass_kg, HB.thrust_constant] <= 1.2))
+    # seeded: the same seed the same plants, another seed others
+    same = QuadFailVectorEnv(num_envs=8, vehicle=HB, target=LOW, duration_s=0.05, uncertainty=PLUS_MINUS_20)
+    same.reset(seed=5)
+    np.testing.assert_array_equal(_plants(same), first)
+    same.reset(seed=6)
+    assert np.all(_plants(same) != first)
+    # the single env draws too, and its action Box stays the vehicle file's
+    single = QuadFailEnv(vehicle=HB, target=LOW, uncertainty=PLUS_MINUS_20)
+    single.reset(seed=1)
+    mass = single.simulator.vehicles[0].mass_kg
+    single.reset(seed=2)
+    assert single.simulator.vehicles[0].mass_kg != mass
+    assert single.action_space.high[0] == HB.rotor_speed_max_radps
+
+
+def test_without_randomisation_the_env_draws_nothing_more():
+    """The defaults keep the old env bit for bit: one shared plant, and only the initial-state draws
+    from the generator (so an old training config reproduces its policy)."""
+    n, bounds = 6, (-1.0, 1.0)
+    env = QuadFailVectorEnv(num_envs=n, vehicle=HB, target=LOW, randomize={"U": bounds})
+    env.reset(seed=11)
+    ref = gym.utils.seeding.np_random(11)[0]
+    np.testing.assert_array_equal(env.simulator.state[:, 0], ref.uniform(*bounds, size=n))  # U is state 0
+    assert env.np_random.bit_generator.state == ref.bit_generator.state
+    assert len(env.simulator.vehicles) == 1 and env.simulator.wind is None
+
+
+def test_state_and_command_delays_shift_by_whole_periods():
+    hover = np.full((3, 4), HB.hover_rotor_speed_radps)
+    rng = np.random.default_rng(0)
+    actions = [hover + rng.uniform(-40.0, 40.0, size=hover.shape) for _ in range(6)]
+    kw = dict(num_envs=3, vehicle=HB, target=LOW, randomize={"phi": (-0.2, 0.2)})
+    plain = QuadFailVectorEnv(**kw)
+    first, _ = plain.reset(seed=3)
+    plain_obs = [plain.step(a)[0] for a in actions]
+
+    late = QuadFailVectorEnv(**kw, delay=DelaySpec(state_periods=2))
+    assert np.array_equal(late.reset(seed=3)[0], first)
+    late_obs = [late.step(a)[0] for a in actions]
+    np.testing.assert_array_equal(late_obs[0], first)  # the line starts full of the first observation
+    np.testing.assert_array_equal(late_obs[1], first)
+    for k in range(2, 6):
+        np.testing.assert_array_equal(late_obs[k], plain_obs[k - 2])
+
+    lagged = QuadFailVectorEnv(**kw, delay=DelaySpec(command_periods=1))
+    lagged.reset(seed=3)
+    lagged_obs = [lagged.step(a)[0] for a in actions]
+    shifted = QuadFailVectorEnv(**kw)
+    shifted.reset(seed=3)  # fed the previous command by hand, the hover speed first
+    shifted_obs = [shifted.step(a)[0] for a in [hover, *actions[:-1]]]
+    for a, b in zip(lagged_obs, shifted_obs, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(lagged_obs[-1], plain_obs[-1])
+
+
+def test_turbulence_blows_seeded():
+    hover = np.full((4, 4), HB.hover_rotor_speed_radps)
+    kw = dict(num_envs=4, vehicle=HB, target=LOW)
+
+    def fly(wind, seed):
+        env = QuadFailVectorEnv(**kw, faults=[], wind=wind)
+        env.reset(seed=seed)
+        for _ in range(100):
+            obs = env.step(hover)[0]
+        return obs
+
+    moderate = WindSpec(turbulence="moderate")
+    still, a, b, c = fly(None, 1), fly(moderate, 1), fly(moderate, 1), fly(moderate, 2)
+    np.testing.assert_array_equal(a, b)
+    assert np.abs(a[:, :3] - still[:, :3]).max() > 0.01  # it moved the vehicles
+    assert not np.array_equal(a, c)
+
+
+def test_get_state_resumes_exactly_with_every_randomisation():
+    kw = dict(num_envs=4, vehicle=HB, target=LOW, duration_s=0.1, randomize={"phi": (-0.2, 0.2)},
+              uncertainty=PLUS_MINUS_20, wind=WindSpec(turbulence="light"),
+              delay=DelaySpec(state_periods=1, command_periods=2))
+    rng = np.random.default_rng(1)
+    actions = [np.full((4, 4), HB.hover_rotor_speed_radps) + rng.uniform(-30, 30, (4, 4)) for _ in range(25)]
+    env = QuadFailVectorEnv(**kw)
+    env.reset(seed=4)
+    for a in actions[:7]:
+        env.step(a)
+    saved = env.get_state()
+    after = [env.step(a)[0] for a in actions[7:]]
+    other = QuadFailVectorEnv(**kw)
+    other.reset(seed=99)  # other plants, other turbulence, until set_state
+    other.set_state(saved)
+    for a, expected in zip(actions[7:], after, strict=True):
+        np.testing.assert_array_equal(other.step(a)[0], expected)
+    np.testing.assert_array_equal(_plants(other), _plants(env))
+
