@@ -5,7 +5,8 @@
 # along), and the held-out evaluation, which picks the shipped policy, on the same condition.
 seed: 1
 vehicle: hummingbird
-max_wall_s: 1200            # the stop rule is not met on random plants: this bounds the run
+total_env_steps: 5000000     # the stop rule is not met on random plants: this bounds the run (in steps,
+max_wall_s: 3600            # not wall time, so that the command reproduces the policy on any machine)
 torch_threads: 1
 # environment: rotor 4 lost at t = 0; initial state = hover + uniform offsets (wider than Table 3)
 num_envs: 64
