@@ -4,12 +4,37 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from quadfail_core.errors import UserError
 
 # Errors a user fixes by changing a path: reported in one line like a UserError.
 PATH_ERRORS = (FileNotFoundError, FileExistsError, IsADirectoryError, NotADirectoryError, PermissionError)
+
+
+def add_ray_options(p: argparse.ArgumentParser, batch: str) -> None:
+    p.add_argument("--ray", nargs="?", const="local", metavar="ADDRESS",
+                   help="run the batches as Ray tasks: on a local Ray cluster (no ADDRESS), or on a running "
+                        "one (auto, HOST:PORT); the same numbers as without")
+    p.add_argument("--batch-runs", type=int, metavar="N", help=f"with --ray: {batch}")
+
+
+@contextmanager
+def ray_cluster(args: argparse.Namespace) -> Iterator[Any]:
+    """The Ray cluster of `--ray` (None without it: then nothing imports Ray); its cost printed at the end."""
+    if args.ray is None:
+        if args.batch_runs is not None:
+            raise UserError("--batch-runs needs --ray")
+        yield None
+        return
+    from quadfail_eval.cluster import DEFAULT_BATCH_RUNS, Cluster
+
+    with Cluster(args.ray, batch_runs=args.batch_runs or DEFAULT_BATCH_RUNS) as cluster:
+        yield cluster
+        print(cluster.report())
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
@@ -19,7 +44,13 @@ def cmd_eval(args: argparse.Namespace) -> int:
     from quadfail_eval.runner import run_scenario
 
     scenario = load_scenario(args.scenario).with_overrides(runs=args.runs, duration_s=args.duration)
-    result = run_scenario(scenario, args.controller, trace_runs=args.trace_runs)
+    with ray_cluster(args) as cluster:
+        if cluster is None:
+            result = run_scenario(scenario, args.controller, trace_runs=args.trace_runs)
+        else:
+            from quadfail_eval.cluster import run_scenario_on
+
+            result = run_scenario_on(cluster, scenario, args.controller, trace_runs=args.trace_runs)
     print(format_table(result))
     if args.out:
         write_json(result, Path(args.out))
@@ -34,7 +65,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     suite = load_suite(args.suite)
     out = Path(args.out or f"bags/compare_{suite.name}")
-    cells, first = run_suite(suite, out, duration_s=args.duration, runs=args.runs)
+    with ray_cluster(args) as cluster:
+        cells, first = run_suite(suite, out, duration_s=args.duration, runs=args.runs, cluster=cluster)
     print(format_markdown(suite, cells))
     print(f"table: {out / (suite.name + '.md')}\nmetrics: {out / (suite.name + '.json')}")
     print(f"plot: {plot_suite(suite, cells, first, out / (suite.name + '.png'))}")
@@ -48,8 +80,9 @@ def cmd_envelope(args: argparse.Namespace) -> int:
     if any(not 0.0 <= s < 100.0 for s in args.uncertainty):
         raise UserError(f"--uncertainty takes percentages in [0, 100), got {args.uncertainty}")
     scales = [s / 100 for s in args.uncertainty]
-    env = run_envelope(args.controllers, runs=args.runs, duration_s=args.duration, winds=winds, scales=scales,
-                       turbulence=args.turbulence, base=args.scenario)
+    with ray_cluster(args) as cluster:
+        env = run_envelope(args.controllers, runs=args.runs, duration_s=args.duration, winds=winds, scales=scales,
+                           turbulence=args.turbulence, base=args.scenario, cluster=cluster)
     paths = write_envelope(env, Path(args.out))
     print(format_markdown(env))
     print(f"{env.wall_s:.0f} s wall")
@@ -162,14 +195,17 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 def cmd_dp(args: argparse.Namespace) -> int:
     if args.dp_command == "build":
-        from quadfail_controller.dp.build import BuildConfig, build_table
+        from quadfail_controller.dp.build import CHUNK, BuildConfig, build_table
         from quadfail_controller.dp.policy import tables_dir
         from quadfail_core.vehicle import load_vehicle
 
         vehicle = load_vehicle(args.vehicle)
         config = BuildConfig.small(args.reward) if args.small else BuildConfig(reward=args.reward)
         out = Path(args.out) if args.out else tables_dir() / f"{vehicle.name}_rotor{args.rotor}.npz"
-        table = build_table(vehicle, args.rotor, config, progress=not args.quiet)
+        with ray_cluster(args) as cluster:
+            table = build_table(vehicle, args.rotor, config, progress=not args.quiet,
+                                mapper=None if cluster is None else cluster.map_spans,
+                                chunk_runs=args.batch_runs or CHUNK)
         npz, meta = table.save(out)
         m = table.meta
         for part in ("attitude", "altitude"):
@@ -271,6 +307,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", type=int, help="override the scenario's number of runs")
     p.add_argument("--duration", type=float, help="override the scenario's duration [s]")
     p.add_argument("--trace-runs", type=int, default=4, help="runs kept as time histories for the plot (default 4)")
+    add_ray_options(p, "runs per task (default 250)")
     p.set_defaults(func=cmd_eval)
 
     p = sub.add_parser("compare", help="every controller of a suite on every scenario group of it: one table, a plot")
@@ -279,6 +316,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="folder for the table, JSON and plot (default bags/compare_<suite>)")
     p.add_argument("--duration", type=float, help="cap every scenario's duration [s] (a quick look)")
     p.add_argument("--runs", type=int, help="cap every scenario's number of runs (a quick look)")
+    add_ray_options(p, "runs per task (default 250)")
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("envelope", help="each controller's success rate against steady wind and against parameter "
@@ -295,6 +333,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", default="realistic/base",
                    help="base scenario (default realistic/base: hummingbird at 100 m, rotor 4 lost at 1 s)")
     p.add_argument("--out", default="bags/envelope", help="folder for envelope.md, .json, .png (default bags/envelope)")
+    add_ray_options(p, "runs per task (default 250)")
     p.set_defaults(func=cmd_envelope)
 
     p = sub.add_parser("fly", help="fly a scenario's first run through the ROS 2 graph: sim, fault injector and "
@@ -353,6 +392,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--out", help="table path (default share/quadfail/models/dp/<vehicle>_rotor<k>.npz)")
     b.add_argument("--small", action="store_true", help="a coarse grid that builds in seconds")
     b.add_argument("--quiet", action="store_true", help="no progress bars")
+    add_ray_options(b, "plant runs per task of the attitude transitions (default 100000)")
     s_ = dp_sub.add_parser("show", help="print a table's metadata (after checking it)")
     s_.add_argument("table", help="table file (.npz or .json)")
     p.set_defaults(func=cmd_dp)

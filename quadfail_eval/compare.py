@@ -222,20 +222,43 @@ def offline_cost(controller: str) -> str:
 
 
 def run_suite(suite: Suite, out_dir: Path | None = None, echo=print, duration_s: float | None = None,
-              runs: int | None = None) -> tuple[list[Cell], dict[str, EvalResult]]:
+              runs: int | None = None, cluster=None) -> tuple[list[Cell], dict[str, EvalResult]]:
     """Fly the whole suite; returns every cell and, per controller, its result on the first scenario
-    of the first group (for the plot). `duration_s` / `runs` cap every scenario (a quick look)."""
-    cells, first = [], {}
+    of the first group (for the plot). `duration_s` / `runs` cap every scenario (a quick look).
+    `cluster` (a `quadfail_eval.cluster.Cluster`): every scenario's batches at once on Ray, the same
+    cells; a cell's wall_s is then the busy time of its batches."""
+    jobs = []  # (controller, group, scenario name, scenario), in the order the table lists them
     for controller in suite.controllers:
         for group in suite.groups:
-            start, all_runs, success = time.perf_counter(), [], []
-            refused = None
             for name in group.scenarios:
                 sc = load_scenario(name)
                 limit = min(x for x in (sc.runs, suite.run_limits.get(controller), runs) if x is not None)
                 sc = sc.with_overrides(runs=limit, duration_s=min(duration_s, sc.duration_s) if duration_s else None)
+                jobs.append((controller, group, name, sc))
+    flown = None
+    if cluster is not None:
+        from quadfail_eval.cluster import fly_scenarios
+
+        flown = fly_scenarios(  # job i's (result or refusal, busy seconds); the plot's scenario keeps a trace
+            cluster, [(sc, c, 1 if g is suite.groups[0] and n == g.scenarios[0] else 0) for c, g, n, sc in jobs],
+            desc=f"compare {suite.name}")
+    cells, first = [], {}
+    for controller in suite.controllers:
+        for group in suite.groups:
+            start, all_runs, success = time.perf_counter(), [], []
+            refused, busy_s = None, 0.0
+            for i, (c, g, name, sc) in enumerate(jobs):
+                if c != controller or g is not group:
+                    continue
                 try:
-                    result = run_scenario(sc, controller, trace_runs=1)
+                    if flown is None:
+                        result = run_scenario(sc, controller, trace_runs=1)
+                    else:
+                        outcome, seconds = flown[i]
+                        busy_s += seconds
+                        if isinstance(outcome, UserError):
+                            raise outcome
+                        result = outcome
                 except UserError as exc:  # the controller will not fly this vehicle (or this fault)
                     refused = f"{name}: {exc}"
                     break
@@ -243,7 +266,7 @@ def run_suite(suite: Suite, out_dir: Path | None = None, echo=print, duration_s:
                 success += [run_succeeds(r, sc.target.altitude_m, suite.success) for r in result.runs]
                 if group is suite.groups[0] and name == group.scenarios[0]:
                     first[controller] = result
-            wall = time.perf_counter() - start
+            wall = time.perf_counter() - start if flown is None else busy_s
             if refused is not None:
                 cells.append(refused_cell(controller, group.name, refused, wall))
                 echo(f"{controller:>14} {group.name:<20} refused: {refused}")

@@ -130,7 +130,9 @@ def point_scenario(base: dict, source: str, axis: str, value: float, turbulence:
 
 def run_envelope(controllers=DEFAULT_CONTROLLERS, runs: int = 200, duration_s: float = 30.0,
                  winds=DEFAULT_WINDS_MPS, scales=DEFAULT_SCALES, turbulence: str = "none",
-                 base: str = "realistic/base", criteria: Criteria = DEFAULT_CRITERIA, echo=print) -> Envelope:
+                 base: str = "realistic/base", criteria: Criteria = DEFAULT_CRITERIA, echo=print,
+                 cluster=None) -> Envelope:
+    """Every point of both sweeps; `cluster` (a `quadfail_eval.cluster.Cluster`): all of them at once on Ray."""
     check_args(controllers, runs, duration_s, winds, scales, turbulence)
     path = resolve_scenario_path(base)
     data = yaml.safe_load(path.read_text())
@@ -140,25 +142,36 @@ def run_envelope(controllers=DEFAULT_CONTROLLERS, runs: int = 200, duration_s: f
     env = Envelope(base, tuple(controllers), tuple(float(w) for w in winds), tuple(float(s) for s in scales),
                    turbulence, runs, duration_s, criteria)
     start_all = time.perf_counter()
-    for controller in controllers:
-        for axis, values in (("wind", env.winds_mps), ("uncertainty", env.scales)):
-            for value in values:
-                sc = point_scenario(data, str(path), axis, value, turbulence, runs, duration_s)
-                start = time.perf_counter()
-                try:
-                    result = run_scenario(sc, controller, trace_runs=1)
-                except UserError as exc:
-                    env.points.append(Point(controller, axis, value, 0, None, None, time.perf_counter() - start,
-                                            refused=str(exc)))
-                    echo(f"{controller:>14} {axis:<11} {value:5g}: refused: {exc}")
-                    continue
-                ok = [run_succeeds(r, sc.target.altitude_m, criteria) for r in result.runs]
-                flying = [r.termination == TERMINATION_NAMES[FLYING] for r in result.runs]
-                p = Point(controller, axis, value, len(ok), sum(ok) / len(ok), sum(flying) / len(flying),
-                          time.perf_counter() - start)
-                env.points.append(p)
-                echo(f"{controller:>14} {axis:<11} {value:5g}: success {p.success_rate:6.1%}, "
-                     f"flying {p.flying_rate:6.1%} of {p.runs} ({p.wall_s:.0f} s)")
+    jobs = [(controller, axis, value, point_scenario(data, str(path), axis, value, turbulence, runs, duration_s))
+            for controller in controllers
+            for axis, values in (("wind", env.winds_mps), ("uncertainty", env.scales)) for value in values]
+    flown = None
+    if cluster is not None:  # every point's batches at once; a point's wall_s is its batches' busy time
+        from quadfail_eval.cluster import fly_scenarios
+
+        flown = fly_scenarios(cluster, [(sc, controller, 0) for controller, _, _, sc in jobs], desc="envelope")
+    for i, (controller, axis, value, sc) in enumerate(jobs):
+        start = time.perf_counter()
+        try:
+            if flown is None:
+                result = run_scenario(sc, controller, trace_runs=1)
+            else:
+                outcome, busy_s = flown[i]
+                if isinstance(outcome, UserError):
+                    raise outcome
+                result = outcome
+        except UserError as exc:
+            env.points.append(Point(controller, axis, value, 0, None, None, time.perf_counter() - start,
+                                    refused=str(exc)))
+            echo(f"{controller:>14} {axis:<11} {value:5g}: refused: {exc}")
+            continue
+        ok = [run_succeeds(r, sc.target.altitude_m, criteria) for r in result.runs]
+        flying = [r.termination == TERMINATION_NAMES[FLYING] for r in result.runs]
+        p = Point(controller, axis, value, len(ok), sum(ok) / len(ok), sum(flying) / len(flying),
+                  time.perf_counter() - start if flown is None else busy_s)
+        env.points.append(p)
+        echo(f"{controller:>14} {axis:<11} {value:5g}: success {p.success_rate:6.1%}, "
+             f"flying {p.flying_rate:6.1%} of {p.runs} ({p.wall_s:.0f} s)")
     env.wall_s = time.perf_counter() - start_all
     return env
 

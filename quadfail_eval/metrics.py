@@ -59,8 +59,9 @@ class RunMetrics:
 
 
 class MetricsAccumulator:
-    def __init__(self, scenario, initial_state: np.ndarray):
+    def __init__(self, scenario, initial_state: np.ndarray, first_run: int = 0):
         n = len(initial_state)
+        self.first_run = first_run  # row i is run first_run + i (a batch of a larger campaign)
         self.scenario = scenario
         self.target_altitude = scenario.target.altitude_m
         self.start_xy = initial_state[:, [XN, YN]].copy()
@@ -147,7 +148,7 @@ class MetricsAccumulator:
                 success = termination == FLYING and np.isnan(self.left_band_at[i])
             detection, rotor, delay = self._detection(detected_rotor, detection_time_s, i)
             runs.append(RunMetrics(
-                run=i, hover_time_s=hover, time_in_band_s=in_band, success=bool(success),
+                run=self.first_run + i, hover_time_s=hover, time_in_band_s=in_band, success=bool(success),
                 termination=TERMINATION_NAMES[termination], altitude_band_m=band,
                 x_range_m=[float(self.x_min[i]), float(self.x_max[i])],
                 y_range_m=[float(self.y_min[i]), float(self.y_max[i])],

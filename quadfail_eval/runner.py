@@ -77,7 +77,8 @@ def run_scenario(scenario: Scenario, controller: Controller | str | None = None,
     For re-simulation: `health_of_period(k)` overrides the fault schedule's health (4,) of period k,
     `switch_at_period(k)` may return a controller name to switch to from period k on, `observer(Period)`
     sees every period, `max_periods` ends the run early, and `first_run` numbers the runs from there
-    (their random draws and noise), so one recorded run k can be flown again alone.
+    (their random draws and noise, and `RunMetrics.run`), so one recorded run k can be flown again alone,
+    and runs [a, b) of a campaign are `first_run=a` with `runs = b - a`: the same metrics as in one batch.
     """
     vehicle, model = plant_vehicle(scenario), controller_vehicle(scenario)
     plants = plant_vehicles(scenario, first_run)
@@ -96,7 +97,7 @@ def run_scenario(scenario: Scenario, controller: Controller | str | None = None,
     state_delay = DelayLine(scenario.delay.state_periods)
     command_delay = DelayLine(scenario.delay.command_periods, first=sim.rotor_speed.copy())
     schedule = scenario.schedule
-    metrics = MetricsAccumulator(scenario, sim.state)
+    metrics = MetricsAccumulator(scenario, sim.state, first_run)
 
     traced = np.arange(min(trace_runs, n))
     every = 1  # doubles whenever the trace grows past 2 * TRACE_POINTS samples

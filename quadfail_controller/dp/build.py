@@ -24,7 +24,9 @@ Everything is deterministic: the plant runs vehicle by vehicle, the sweeps state
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from typing import Any, Protocol
 
 import numpy as np
 from tqdm import tqdm
@@ -261,32 +263,61 @@ def value_iteration(grid: Grid, base, frac, reward, n_actions, gamma, config: Bu
     return Solution(value, best, residuals, len(residuals), converged)
 
 
-def build_attitude(vehicle, frame, config: BuildConfig, progress=True):
+def attitude_grid(config: BuildConfig) -> tuple[Grid, np.ndarray]:
     spec = config.attitude
     grid = Grid([spec.tilt_nodes, spec.tilt_nodes, spec.rate_nodes, spec.rate_nodes, spec.spin_nodes])
     actions = np.array([(d, f) for d in spec.differential_n for f in spec.opposite_n], dtype=float)
-    mesh = grid.mesh()
+    return grid, actions
+
+
+def attitude_transitions(vehicle: Vehicle, frame: RotorFrame, config: BuildConfig, i: int, j: int):
+    """The transitions of grid points i..j-1, each with every action (plant runs i*A .. j*A - 1):
+    ((base, frac, reward), vehicle-steps flown). A pure function of its arguments: the build may run the
+    chunks anywhere (a Ray cluster, `mapper`) and still get the same table."""
+    grid, actions = attitude_grid(config)
     n_actions = len(actions)
     p = law_params(vehicle, min_vertical=config.min_vertical)
+    att = np.repeat(grid.mesh()[i:j], n_actions, axis=0)
+    act = np.tile(actions, (j - i, 1))
+    states = state_from_reduced(_to_body(frame, att))
+    vertical = np.cos(states[:, 6]) * np.cos(states[:, 7])
+    speeds = np.empty((len(att), 3))
+    kernels.allocate_many(vertical, np.zeros(len(att)), act[:, 0], act[:, 1], p, speeds)
+    after = _fly_one_period(vehicle, frame, states, speeds, config)
+    nxt = reduced_attitude(after, frame.matrix)
+    base, frac = grid.weights(nxt)
+    steps = len(att) * round(config.control_period_s / config.sim_step_s)
+    return (base, frac, attitude_reward(config, after, nxt, act, frame)), steps
+
+
+class Mapper(Protocol):
+    """Runs fn(*call) for every call somewhere (quadfail_eval.cluster.Cluster.map_spans: on Ray); each
+    call covers the plant runs spans[k] = (first, count) of `what`. Returns the values, in call order."""
+
+    def __call__(self, fn: Callable[..., tuple[Any, int]], calls: list[tuple], spans: list[tuple[int, int]],
+                 what: str) -> list[Any]: ...
+
+
+def build_attitude(vehicle, frame, config: BuildConfig, progress=True, mapper: Mapper | None = None,
+                   chunk_runs: int = CHUNK):
+    spec = config.attitude
+    grid, actions = attitude_grid(config)
+    n_actions = len(actions)
     base = np.empty(grid.size * n_actions, dtype=np.int64)
     frac = np.empty((grid.size * n_actions, 5), dtype=np.float32)
     reward = np.empty(grid.size * n_actions)
-    per_chunk = max(1, CHUNK // n_actions)
-    bar = tqdm(total=grid.size * n_actions, desc="attitude transitions", unit="plant run", disable=not progress,
-               unit_scale=True, leave=True)
-    for i in range(0, grid.size, per_chunk):
-        j = min(grid.size, i + per_chunk)
-        att = np.repeat(mesh[i:j], n_actions, axis=0)
-        act = np.tile(actions, (j - i, 1))
-        states = state_from_reduced(_to_body(frame, att))
-        vertical = np.cos(states[:, 6]) * np.cos(states[:, 7])
-        speeds = np.empty((len(att), 3))
-        kernels.allocate_many(vertical, np.zeros(len(att)), act[:, 0], act[:, 1], p, speeds)
-        after = _fly_one_period(vehicle, frame, states, speeds, config)
-        nxt = reduced_attitude(after, frame.matrix)
+    per_chunk = max(1, chunk_runs // n_actions)
+    chunks = [(i, min(grid.size, i + per_chunk)) for i in range(0, grid.size, per_chunk)]
+    if mapper is not None:
+        calls = [(vehicle, frame, config, i, j) for i, j in chunks]
+        spans = [(i * n_actions, (j - i) * n_actions) for i, j in chunks]
+        values = mapper(attitude_transitions, calls, spans, "dp attitude transitions")
+    bar = tqdm(total=grid.size * n_actions, desc="attitude transitions", unit="plant run",
+               disable=not progress or mapper is not None, unit_scale=True, leave=True)
+    for k, (i, j) in enumerate(chunks):
+        (b, f, r), _ = attitude_transitions(vehicle, frame, config, i, j) if mapper is None else values[k]
         t0, t1 = i * n_actions, j * n_actions
-        base[t0:t1], frac[t0:t1] = grid.weights(nxt)
-        reward[t0:t1] = attitude_reward(config, after, nxt, act, frame)
+        base[t0:t1], frac[t0:t1], reward[t0:t1] = b, f, r
         bar.update(t1 - t0)
     bar.close()
     solution = value_iteration(grid, base, frac, reward, n_actions, spec.gamma, config, "attitude", progress)
@@ -324,8 +355,10 @@ def build_altitude(vehicle, frame, config: BuildConfig, spin: float, progress=Tr
 
 
 def build_table(vehicle: Vehicle, rotor: int = CANONICAL_ROTOR, config: BuildConfig = BuildConfig(),
-                progress: bool = True):
-    """Build the attitude and altitude tables for `vehicle` without `rotor`; returns a `Table`."""
+                progress: bool = True, mapper: Mapper | None = None, chunk_runs: int = CHUNK):
+    """Build the attitude and altitude tables for `vehicle` without `rotor`; returns a `Table`.
+    `mapper` runs the attitude transitions' chunks of `chunk_runs` plant runs (e.g. on a Ray cluster);
+    the table is the same, bit for bit."""
     from quadfail_controller.dp.table import FORMAT, FORMAT_VERSION, Table, vehicle_parameters
     from quadfail_core.version import software_version
 
@@ -336,7 +369,7 @@ def build_table(vehicle: Vehicle, rotor: int = CANONICAL_ROTOR, config: BuildCon
     started = time.perf_counter()
     frame, symmetric = table_frame(vehicle, rotor)
     spin = equilibrium_spin(vehicle, frame, config)
-    att_grid, att_actions, att_policy, att = build_attitude(vehicle, frame, config, progress)
+    att_grid, att_actions, att_policy, att = build_attitude(vehicle, frame, config, progress, mapper, chunk_runs)
     alt_grid, alt_actions, alt_policy, alt = build_altitude(vehicle, frame, config, spin, progress)
     seconds = time.perf_counter() - started
 
