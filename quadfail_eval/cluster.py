@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import logging
 import os
+import re
+import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -121,6 +123,13 @@ def _execute(fn: Callable[..., tuple[Any, int]], args: tuple) -> Done:
     return Done(value, ray.get_runtime_context().get_node_id(), os.getpid(), time.perf_counter() - start, steps)
 
 
+def _describe(exc: Exception) -> str:
+    """A task's error in words: the remote exception and its traceback (Ray's own text has colour codes)."""
+    cause = getattr(exc, "cause", None)  # a RayTaskError's: the exception the task raised
+    text = f"{type(exc).__name__}: {exc}" if cause is None else f"{type(cause).__name__}: {cause}\nin {exc}"
+    return re.sub(r"\x1b\[[0-9;]*m", "", text)
+
+
 class Cluster:
     """A Ray connection for one command: `with Cluster(address) as cluster: cluster.map(...)`.
 
@@ -143,7 +152,8 @@ class Cluster:
 
         if not ray.is_initialized():
             local = self.address == LOCAL
-            ray.init(address=None if local else self.address, num_cpus=self.num_cpus if local else None,
+            # "local": always a new cluster of our own (None would join one that `ray start` left running)
+            ray.init(address=self.address, num_cpus=self.num_cpus if local else None,
                      include_dashboard=False, logging_level=logging.WARNING, log_to_driver=True)
             self._started = True
         self._task = ray.remote(max_retries=self.max_retries)(_execute)
@@ -182,7 +192,7 @@ class Cluster:
                     try:
                         done = ray.get(ref)
                     except ray.exceptions.RayError as exc:
-                        raise BatchError(f"{batches[i].describe()} failed: {exc}") from None
+                        raise BatchError(f"{batches[i].describe()} failed: {_describe(exc)}") from None
                     dones[i] = done
                     self.cost.add(batches[i], done)
                     bar.update(batches[i].runs)
@@ -190,7 +200,7 @@ class Cluster:
             for ref in pending:
                 ray.cancel(ref, force=True)
             if pending:
-                bar.write(f"ray: cancelled {len(pending)} outstanding task(s)")
+                tqdm.write(f"ray: cancelled {len(pending)} outstanding task(s)", file=sys.stderr)
             raise
         finally:
             bar.close()
@@ -223,16 +233,17 @@ def split_runs(what: str, runs: int, batch_runs: int) -> list[Batch]:
     return [Batch(what, i, a, min(batch_runs, runs - a)) for i, a in enumerate(range(0, runs, batch_runs))]
 
 
-def fly_batch(scenario: Scenario, controller: str | None, first_run: int,
-              trace_runs: int) -> tuple[BatchResult | UserError, int]:
-    """One batch: runs first_run .. first_run + scenario.runs - 1. A refusal (UserError) is a value, not
-    a task failure: it is the same for every batch, and the driver reports it as the local run would."""
+def fly_batch(scenario: Scenario, controller: str | None, first_run: int, trace_runs: int,
+              keep_trace: bool) -> tuple[BatchResult | UserError, int]:
+    """One batch: runs first_run .. first_run + scenario.runs - 1 (its trace sent back only if keep_trace).
+    A refusal (UserError) is a value, not a task failure: it is the same for every batch, and the driver
+    reports it as the local run would."""
     try:
         result = run_scenario(scenario, controller, trace_runs=trace_runs, progress=False, first_run=first_run)
     except UserError as exc:
         return exc, 0
     steps = scenario.runs * round(float(result.trace.time_s[-1]) / scenario.sim_step_s)
-    return BatchResult(result.runs, result.controller, result.trace if trace_runs else None), steps
+    return BatchResult(result.runs, result.controller, result.trace if keep_trace else None), steps
 
 
 def fly_scenarios(cluster: Cluster, jobs: Sequence[tuple[Scenario, str | None, int]],
@@ -242,8 +253,9 @@ def fly_scenarios(cluster: Cluster, jobs: Sequence[tuple[Scenario, str | None, i
     calls, batches, owner = [], [], []
     for j, (scenario, controller, trace_runs) in enumerate(jobs):
         for batch in split_runs(scenario.name, scenario.runs, cluster.batch_runs):
+            first = batch.index == 0
             calls.append((scenario.with_overrides(runs=batch.runs), controller, batch.first_run,
-                          trace_runs if batch.index == 0 else 0))
+                          trace_runs if first else 0, first))
             batches.append(batch)
             owner.append(j)
     dones = cluster.run(fly_batch, calls, batches, desc=desc)
@@ -255,10 +267,10 @@ def fly_scenarios(cluster: Cluster, jobs: Sequence[tuple[Scenario, str | None, i
         if refused is not None:
             out.append((refused, busy_s))
             continue
-        first = mine[0].value
-        assert first.trace is not None  # the first batch always sends its trace
+        head = mine[0].value
+        assert head.trace is not None  # the first batch always sends its trace
         runs = [r for d in mine for r in d.value.runs]
-        out.append((EvalResult(scenario, plant_vehicle(scenario), first.controller, runs, first.trace), busy_s))
+        out.append((EvalResult(scenario, plant_vehicle(scenario), head.controller, runs, head.trace), busy_s))
     return out
 
 

@@ -315,7 +315,7 @@ def build_attitude(vehicle, frame, config: BuildConfig, progress=True, mapper: M
     bar = tqdm(total=grid.size * n_actions, desc="attitude transitions", unit="plant run",
                disable=not progress or mapper is not None, unit_scale=True, leave=True)
     for k, (i, j) in enumerate(chunks):
-        (b, f, r), _ = attitude_transitions(vehicle, frame, config, i, j) if mapper is None else values[k]
+        b, f, r = attitude_transitions(vehicle, frame, config, i, j)[0] if mapper is None else values[k]
         t0, t1 = i * n_actions, j * n_actions
         base[t0:t1], frac[t0:t1], reward[t0:t1] = b, f, r
         bar.update(t1 - t0)
