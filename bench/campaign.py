@@ -1,0 +1,144 @@
+#!/usr/bin/env python3
+"""A Monte Carlo campaign locally and on a local Ray cluster, in one run: wall time, vehicle-steps/s,
+Ray's overhead per task, and the batch size from which that overhead is under 5 %.
+
+The campaign: `--runs` runs (default 100 000, the issue's) of `--scenario` (default random_1000: rotor 4
+lost at t = 0, initial state drawn over the Table 3 ranges) for `--duration` s (default 60) with
+`--controller` (default baseline, the cheapest, so the plant and the loop dominate). One vehicle-step is
+one 2 ms RK4 step of one vehicle (as bench/sim_throughput.py): 100 000 runs x 60 s are 600 M
+vehicle-periods of 10 ms, 3.0 G vehicle-steps.
+
+1. local: `run_scenario` of every run in one batch, in this process (numba's threads on every core);
+2. ray start: a local cluster of `--workers` workers, and the first task on each (imports, the numba
+   cache, the controller) against a second one (warm);
+3. ray overhead alone: `--tiny` tasks of 1 run x 1 control period (scheduling, argument and result
+   transfer, run_scenario's set-up), and as many empty tasks (the scheduler's rate);
+4. ray: the campaign in batches of each `--batch-runs`, all tasks at once; overhead = wall / local wall - 1.
+
+The model fitted to 4: wall(B) = wall_inf + tasks(B) x c / workers; a batch's overhead fraction is
+c / (B x t_run), t_run the busy seconds per run at the largest batch. `B_5` = c / (0.05 x t_run).
+
+    PYTHONPATH=. python bench/campaign.py [--runs 100000] [--duration 60] [--batch-runs 50 250 1000]
+                                          [--workers 2] [--json FILE] [--skip-local]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from quadfail_core.scenario import load_scenario
+from quadfail_eval.cluster import Batch, Cluster, Cost, fly_batch, fly_scenarios
+from quadfail_eval.runner import run_scenario
+
+
+def load() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--runs", type=int, default=100_000)
+    ap.add_argument("--duration", type=float, default=60.0, help="seconds per run (default 60)")
+    ap.add_argument("--scenario", default="random_1000")
+    ap.add_argument("--controller", default="baseline")
+    ap.add_argument("--batch-runs", type=int, nargs="+", default=[50, 250, 1000, 5000])
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--tiny", type=int, default=200, help="tiny tasks for the per-task overhead (default 200)")
+    ap.add_argument("--skip-local", action="store_true")
+    ap.add_argument("--json", type=Path)
+    args = ap.parse_args()
+
+    sc = load_scenario(args.scenario).with_overrides(runs=args.runs, duration_s=args.duration)
+    steps_per_run = round(args.duration / sc.sim_step_s)
+    total_steps = args.runs * steps_per_run
+    out: dict = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
+                             "platform": platform.platform()},
+                 "campaign": {"scenario": args.scenario, "controller": args.controller, "runs": args.runs,
+                              "duration_s": args.duration, "vehicle_steps": total_steps}}
+    print(f"campaign: {args.runs} runs x {args.duration:g} s of {args.scenario} with {args.controller}: "
+          f"{total_steps / 1e9:.3f} G vehicle-steps; {os.cpu_count()} cpus, load {load()}", flush=True)
+
+    local_wall = None
+    if not args.skip_local:
+        run_scenario(sc.with_overrides(runs=2, duration_s=0.1), args.controller, trace_runs=0)  # compile/cache
+        start = time.perf_counter()
+        run_scenario(sc, args.controller, trace_runs=0, progress=False)
+        local_wall = time.perf_counter() - start
+        out["local"] = {"wall_s": local_wall, "vehicle_steps_per_s": total_steps / local_wall, "load": load()}
+        print(f"local, one batch: {local_wall:.1f} s, {total_steps / local_wall / 1e6:.2f} M vehicle-steps/s "
+              f"(load {load()})", flush=True)
+
+    start = time.perf_counter()
+    with Cluster(num_cpus=args.workers, progress=False) as cluster:
+        started_s = time.perf_counter() - start
+        tiny = sc.with_overrides(runs=1, duration_s=sc.control_period_s)
+
+        def tiny_tasks(n: int) -> tuple[float, list[float]]:
+            calls = [(tiny, args.controller, k, 0, False) for k in range(n)]
+            t0 = time.perf_counter()
+            dones = cluster.run(fly_batch, calls, [Batch("tiny", k, k, 1) for k in range(n)])
+            return time.perf_counter() - t0, [d.busy_s for d in dones]
+
+        cold_wall, cold_busy = tiny_tasks(args.workers)  # one per worker, most likely: each a fresh process
+        warm_wall, warm_busy = tiny_tasks(args.workers)
+        tiny_wall, tiny_busy = tiny_tasks(args.tiny)
+        t0 = time.perf_counter()
+        cluster.map(divmod, [(k, 1) for k in range(args.tiny)], [Batch("empty", k, k, 1) for k in range(args.tiny)])
+        empty_wall = time.perf_counter() - t0
+        per_task_s = tiny_wall * args.workers / args.tiny  # a worker's time per tiny task, all included
+        out["ray"] = {"workers": args.workers, "cluster_start_s": started_s,
+                      "first_task_busy_s": cold_busy, "warm_task_busy_s": warm_busy,
+                      "first_tasks_wall_s": cold_wall, "warm_tasks_wall_s": warm_wall,
+                      "tiny_task_s": per_task_s, "tiny_task_busy_s": float(np.median(tiny_busy)),
+                      "empty_tasks_per_s": args.tiny / empty_wall, "batches": []}
+        print(f"ray: cluster up in {started_s:.1f} s; first task on a worker busy "
+              f"{max(cold_busy):.2f} s (warm {max(warm_busy):.3f} s); a tiny task costs a worker "
+              f"{per_task_s * 1e3:.1f} ms ({float(np.median(tiny_busy)) * 1e3:.1f} ms of it in run_scenario); "
+              f"{args.tiny / empty_wall:.0f} empty tasks/s (load {load()})", flush=True)
+
+        for batch_runs in args.batch_runs:
+            cluster.batch_runs, cluster.cost = batch_runs, Cost()
+            t0 = time.perf_counter()
+            [(result, busy_s)] = fly_scenarios(cluster, [(sc, args.controller, 0)], desc=f"B={batch_runs}")
+            wall = time.perf_counter() - t0
+            assert not isinstance(result, Exception) and len(result.runs) == args.runs
+            row = {"batch_runs": batch_runs, "tasks": cluster.cost.tasks, "wall_s": wall, "busy_s": busy_s,
+                   "vehicle_steps_per_s": total_steps / wall, "load": load(),
+                   "overhead_vs_local": None if local_wall is None else wall / local_wall - 1.0,
+                   "shares": [{"pid": s.pid, "tasks": s.tasks, "runs": s.runs, "busy_s": s.busy_s}
+                              for s in cluster.cost.shares.values()]}
+            out["ray"]["batches"].append(row)
+            vs = "" if local_wall is None else f", {wall / local_wall - 1.0:+.1%} against local"
+            print(f"ray, batches of {batch_runs}: {cluster.cost.tasks} tasks, {wall:.1f} s, "
+                  f"{total_steps / wall / 1e6:.2f} M vehicle-steps/s{vs} (load {load()})", flush=True)
+            print("  " + cluster.report().replace("\n", "\n  "), flush=True)
+
+    rows = out["ray"]["batches"]
+    if len(rows) >= 2:  # wall(B) = wall_inf + tasks(B) * c / workers, least squares over the sweep
+        x = np.array([r["tasks"] / args.workers for r in rows])
+        y = np.array([r["wall_s"] for r in rows])
+        c, wall_inf = np.polyfit(x, y, 1)
+        largest = max(rows, key=lambda r: r["batch_runs"])
+        t_run = largest["busy_s"] / args.runs  # a worker's seconds per run, at the largest batch
+        b5 = c / (0.05 * t_run)
+        out["model"] = {"per_task_overhead_s": float(c), "wall_inf_s": float(wall_inf), "busy_s_per_run": t_run,
+                        "batch_runs_for_5pct": float(b5)}
+        print(f"fit: {c:.3f} s per task on a worker, {t_run * 1e3:.1f} ms busy per run: Ray's overhead is under "
+              f"5 % from {b5:.0f} runs per batch; wall_inf {wall_inf:.1f} s", flush=True)
+    if args.json:
+        args.json.write_text(json.dumps(out, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
