@@ -4,9 +4,11 @@ Ray's overhead per task, and the batch size from which that overhead is under 5 
 
 The campaign: `--runs` runs (default 100 000, the issue's) of `--scenario` (default random_1000: rotor 4
 lost at t = 0, initial state drawn over the Table 3 ranges) for `--duration` s (default 60) with
-`--controller` (default baseline, the cheapest, so the plant and the loop dominate). One vehicle-step is
-one 2 ms RK4 step of one vehicle (as bench/sim_throughput.py): 100 000 runs x 60 s are 600 M
-vehicle-periods of 10 ms, 3.0 G vehicle-steps.
+`--controller` (default dp: a table lookup, cheap, and it keeps the vehicles flying, so every run does
+the full 60 s; a flight ends early once every run of its batch is down, so a controller that loses
+them would make small batches look fast). One vehicle-step is one 2 ms RK4 step of one vehicle (as
+bench/sim_throughput.py), counted as flown: 100 000 runs x 60 s are 600 M vehicle-periods of 10 ms,
+3.0 G vehicle-steps.
 
 1. local: `run_scenario` of every run in one batch, in this process (numba's threads on every core);
 2. ray start: a local cluster of `--workers` workers, and the first task on each (imports, the numba
@@ -50,7 +52,7 @@ def main() -> int:
     ap.add_argument("--runs", type=int, default=100_000)
     ap.add_argument("--duration", type=float, default=60.0, help="seconds per run (default 60)")
     ap.add_argument("--scenario", default="random_1000")
-    ap.add_argument("--controller", default="baseline")
+    ap.add_argument("--controller", default="dp")
     ap.add_argument("--batch-runs", type=int, nargs="+", default=[50, 250, 1000, 5000])
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--tiny", type=int, default=200, help="tiny tasks for the per-task overhead (default 200)")
@@ -72,11 +74,13 @@ def main() -> int:
     if not args.skip_local:
         run_scenario(sc.with_overrides(runs=2, duration_s=0.1), args.controller, trace_runs=0)  # compile/cache
         start = time.perf_counter()
-        run_scenario(sc, args.controller, trace_runs=0, progress=False)
+        result = run_scenario(sc, args.controller, trace_runs=0, progress=False)
         local_wall = time.perf_counter() - start
-        out["local"] = {"wall_s": local_wall, "vehicle_steps_per_s": total_steps / local_wall, "load": load()}
-        print(f"local, one batch: {local_wall:.1f} s, {total_steps / local_wall / 1e6:.2f} M vehicle-steps/s "
-              f"(load {load()})", flush=True)
+        flown = args.runs * round(float(result.trace.time_s[-1]) / sc.sim_step_s)
+        out["local"] = {"wall_s": local_wall, "vehicle_steps": flown, "vehicle_steps_per_s": flown / local_wall,
+                        "load": load()}
+        print(f"local, one batch: {local_wall:.1f} s, {flown / 1e9:.3f} G vehicle-steps flown, "
+              f"{flown / local_wall / 1e6:.2f} M vehicle-steps/s (load {load()})", flush=True)
 
     start = time.perf_counter()
     with Cluster(num_cpus=args.workers, progress=False) as cluster:
@@ -109,18 +113,20 @@ def main() -> int:
         for batch_runs in args.batch_runs:
             cluster.batch_runs, cluster.cost = batch_runs, Cost()
             t0 = time.perf_counter()
-            [(result, busy_s)] = fly_scenarios(cluster, [(sc, args.controller, 0)], desc=f"B={batch_runs}")
+            [(outcome, busy_s)] = fly_scenarios(cluster, [(sc, args.controller, 0)], desc=f"B={batch_runs}")
             wall = time.perf_counter() - t0
-            assert not isinstance(result, Exception) and len(result.runs) == args.runs
+            assert not isinstance(outcome, Exception) and len(outcome.runs) == args.runs
             row = {"batch_runs": batch_runs, "tasks": cluster.cost.tasks, "wall_s": wall, "busy_s": busy_s,
-                   "vehicle_steps_per_s": total_steps / wall, "load": load(),
+                   "vehicle_steps": cluster.cost.vehicle_steps,
+                   "vehicle_steps_per_s": cluster.cost.vehicle_steps / wall, "load": load(),
                    "overhead_vs_local": None if local_wall is None else wall / local_wall - 1.0,
                    "shares": [{"pid": s.pid, "tasks": s.tasks, "runs": s.runs, "busy_s": s.busy_s}
                               for s in cluster.cost.shares.values()]}
             out["ray"]["batches"].append(row)
             vs = "" if local_wall is None else f", {wall / local_wall - 1.0:+.1%} against local"
             print(f"ray, batches of {batch_runs}: {cluster.cost.tasks} tasks, {wall:.1f} s, "
-                  f"{total_steps / wall / 1e6:.2f} M vehicle-steps/s{vs} (load {load()})", flush=True)
+                  f"{cluster.cost.vehicle_steps / 1e9:.3f} G vehicle-steps flown, "
+                  f"{cluster.cost.vehicle_steps / wall / 1e6:.2f} M vehicle-steps/s{vs} (load {load()})", flush=True)
             print("  " + cluster.report().replace("\n", "\n  "), flush=True)
 
     rows = out["ray"]["batches"]
