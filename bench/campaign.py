@@ -17,8 +17,9 @@ bench/sim_throughput.py), counted as flown: 100 000 runs x 60 s are 600 M vehicl
    transfer, run_scenario's set-up), and as many empty tasks (the scheduler's rate);
 4. ray: the campaign in batches of each `--batch-runs`, all tasks at once; overhead = wall / local wall - 1.
 
-The model fitted to 4: wall(B) = wall_inf + tasks(B) x c / workers; a batch's overhead fraction is
-c / (B x t_run), t_run the busy seconds per run at the largest batch. `B_5` = c / (0.05 x t_run).
+The model fitted to 4, on each task's CPU time (the worker's, so other jobs' load does not enter it):
+cpu(task) = fixed + runs x per_run; a batch's overhead is (fixed + ray) / (B x per_run), ray = a tiny
+task's cost outside run_scenario (scheduling, transfer). `B_5`: the batch size where that is 5 %.
 
     PYTHONPATH=. python bench/campaign.py [--runs 100000] [--duration 60] [--batch-runs 50 250 1000]
                                           [--workers 2] [--json FILE] [--skip-local]
@@ -39,8 +40,14 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from quadfail_core.scenario import load_scenario
-from quadfail_eval.cluster import Batch, Cluster, Cost, fly_batch, fly_scenarios
+from quadfail_eval.cluster import Batch, Cluster, Cost, fly_batch, split_runs
 from quadfail_eval.runner import run_scenario
+
+
+def _batches(sc, controller: str, batch_runs: int) -> tuple[list[tuple], list[Batch]]:
+    """fly_batch's calls for the campaign in batches of batch_runs (as fly_scenarios makes them)."""
+    batches = split_runs(sc.name, sc.runs, batch_runs)
+    return [(sc.with_overrides(runs=b.runs), controller, b.first_run, 0, False) for b in batches], batches
 
 
 def load() -> str:
@@ -73,13 +80,13 @@ def main() -> int:
     local_wall = None
     if not args.skip_local:
         run_scenario(sc.with_overrides(runs=2, duration_s=0.1), args.controller, trace_runs=0)  # compile/cache
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         result = run_scenario(sc, args.controller, trace_runs=0, progress=False)
-        local_wall = time.perf_counter() - start
+        local_wall, local_cpu = time.perf_counter() - start, time.process_time() - cpu
         flown = args.runs * round(float(result.trace.time_s[-1]) / sc.sim_step_s)
-        out["local"] = {"wall_s": local_wall, "vehicle_steps": flown, "vehicle_steps_per_s": flown / local_wall,
-                        "load": load()}
-        print(f"local, one batch: {local_wall:.1f} s, {flown / 1e9:.3f} G vehicle-steps flown, "
+        out["local"] = {"wall_s": local_wall, "cpu_s": local_cpu, "vehicle_steps": flown,
+                        "vehicle_steps_per_s": flown / local_wall, "load": load()}
+        print(f"local, one batch: {local_wall:.1f} s ({local_cpu:.1f} CPU-s), {flown / 1e9:.3f} G vehicle-steps flown, "
               f"{flown / local_wall / 1e6:.2f} M vehicle-steps/s (load {load()})", flush=True)
 
     start = time.perf_counter()
@@ -87,15 +94,15 @@ def main() -> int:
         started_s = time.perf_counter() - start
         tiny = sc.with_overrides(runs=1, duration_s=sc.control_period_s)
 
-        def tiny_tasks(n: int) -> tuple[float, list[float]]:
+        def tiny_tasks(n: int) -> tuple[float, list[float], list[float]]:
             calls = [(tiny, args.controller, k, 0, False) for k in range(n)]
             t0 = time.perf_counter()
             dones = cluster.run(fly_batch, calls, [Batch("tiny", k, k, 1) for k in range(n)])
-            return time.perf_counter() - t0, [d.busy_s for d in dones]
+            return time.perf_counter() - t0, [d.busy_s for d in dones], [d.cpu_s for d in dones]
 
-        cold_wall, cold_busy = tiny_tasks(args.workers)  # one per worker, most likely: each a fresh process
-        warm_wall, warm_busy = tiny_tasks(args.workers)
-        tiny_wall, tiny_busy = tiny_tasks(args.tiny)
+        cold_wall, cold_busy, _ = tiny_tasks(args.workers)  # one per worker, most likely: each a fresh process
+        warm_wall, warm_busy, _ = tiny_tasks(args.workers)
+        tiny_wall, tiny_busy, tiny_cpu = tiny_tasks(args.tiny)
         t0 = time.perf_counter()
         cluster.map(divmod, [(k, 1) for k in range(args.tiny)], [Batch("empty", k, k, 1) for k in range(args.tiny)])
         empty_wall = time.perf_counter() - t0
@@ -104,6 +111,7 @@ def main() -> int:
                       "first_task_busy_s": cold_busy, "warm_task_busy_s": warm_busy,
                       "first_tasks_wall_s": cold_wall, "warm_tasks_wall_s": warm_wall,
                       "tiny_task_s": per_task_s, "tiny_task_busy_s": float(np.median(tiny_busy)),
+                      "tiny_task_cpu_s": float(np.median(tiny_cpu)),
                       "empty_tasks_per_s": args.tiny / empty_wall, "batches": []}
         print(f"ray: cluster up in {started_s:.1f} s; first task on a worker busy "
               f"{max(cold_busy):.2f} s (warm {max(warm_busy):.3f} s); a tiny task costs a worker "
@@ -113,10 +121,13 @@ def main() -> int:
         for batch_runs in args.batch_runs:
             cluster.batch_runs, cluster.cost = batch_runs, Cost()
             t0 = time.perf_counter()
-            [(outcome, busy_s)] = fly_scenarios(cluster, [(sc, args.controller, 0)], desc=f"B={batch_runs}")
+            dones = cluster.run(fly_batch, *_batches(sc, args.controller, batch_runs), desc=f"B={batch_runs}")
             wall = time.perf_counter() - t0
-            assert not isinstance(outcome, Exception) and len(outcome.runs) == args.runs
+            busy_s, cpu_s = sum(d.busy_s for d in dones), sum(d.cpu_s for d in dones)
+            runs_flown = [r.run for d in dones for r in d.value.runs]
+            assert runs_flown == list(range(args.runs))
             row = {"batch_runs": batch_runs, "tasks": cluster.cost.tasks, "wall_s": wall, "busy_s": busy_s,
+                   "cpu_s": cpu_s, "cpu_s_per_task": [d.cpu_s for d in dones],
                    "vehicle_steps": cluster.cost.vehicle_steps,
                    "vehicle_steps_per_s": cluster.cost.vehicle_steps / wall, "load": load(),
                    "overhead_vs_local": None if local_wall is None else wall / local_wall - 1.0,
@@ -124,23 +135,23 @@ def main() -> int:
                               for s in cluster.cost.shares.values()]}
             out["ray"]["batches"].append(row)
             vs = "" if local_wall is None else f", {wall / local_wall - 1.0:+.1%} against local"
-            print(f"ray, batches of {batch_runs}: {cluster.cost.tasks} tasks, {wall:.1f} s, "
+            print(f"ray, batches of {batch_runs}: {cluster.cost.tasks} tasks, {wall:.1f} s ({cpu_s:.1f} CPU-s), "
                   f"{cluster.cost.vehicle_steps / 1e9:.3f} G vehicle-steps flown, "
                   f"{cluster.cost.vehicle_steps / wall / 1e6:.2f} M vehicle-steps/s{vs} (load {load()})", flush=True)
             print("  " + cluster.report().replace("\n", "\n  "), flush=True)
 
     rows = out["ray"]["batches"]
-    if len(rows) >= 2:  # wall(B) = wall_inf + tasks(B) * c / workers, least squares over the sweep
-        x = np.array([r["tasks"] / args.workers for r in rows])
-        y = np.array([r["wall_s"] for r in rows])
-        c, wall_inf = np.polyfit(x, y, 1)
-        largest = max(rows, key=lambda r: r["batch_runs"])
-        t_run = largest["busy_s"] / args.runs  # a worker's seconds per run, at the largest batch
-        b5 = c / (0.05 * t_run)
-        out["model"] = {"per_task_overhead_s": float(c), "wall_inf_s": float(wall_inf), "busy_s_per_run": t_run,
-                        "batch_runs_for_5pct": float(b5)}
-        print(f"fit: {c:.3f} s per task on a worker, {t_run * 1e3:.1f} ms busy per run: Ray's overhead is under "
-              f"5 % from {b5:.0f} runs per batch; wall_inf {wall_inf:.1f} s", flush=True)
+    if len(rows) >= 2:  # a task's CPU seconds = fixed + runs x per_run, least squares over every task of the sweep
+        sizes = np.array([b.runs for r in rows for b in split_runs("", args.runs, r["batch_runs"])], dtype=float)
+        cpus = np.array([c for r in rows for c in r["cpu_s_per_task"]])
+        per_run, fixed = np.polyfit(sizes, cpus, 1)
+        ray_s = max(per_task_s - float(np.median(tiny_busy)), 0.0)  # a tiny task's cost outside run_scenario
+        b5 = (fixed + ray_s) / (0.05 * per_run)
+        out["model"] = {"task_fixed_cpu_s": float(fixed), "cpu_s_per_run": float(per_run),
+                        "ray_per_task_s": ray_s, "batch_runs_for_5pct": float(b5)}
+        print(f"fit over {len(cpus)} tasks: a task costs {fixed:.2f} CPU-s fixed (set-up and the per-period loop) "
+              f"+ {per_run * 1e3:.1f} CPU-ms per run; Ray adds {ray_s * 1e3:.1f} ms per task; the fixed part is "
+              f"under 5 % from {b5:.0f} runs per batch", flush=True)
     if args.json:
         args.json.write_text(json.dumps(out, indent=1) + "\n")
     return 0

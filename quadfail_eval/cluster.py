@@ -66,6 +66,7 @@ class Done:
     pid: int
     busy_s: float
     vehicle_steps: int
+    cpu_s: float = 0.0  # the worker process's CPU time in the task (unlike busy_s, blind to other jobs' load)
 
 
 @dataclass
@@ -118,9 +119,10 @@ def _execute(fn: Callable[..., tuple[Any, int]], args: tuple) -> Done:
     import ray
 
     numba.set_num_threads(1)  # a task has one CPU: the workers, not numba's threads, are the parallelism
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     value, steps = fn(*args)
-    return Done(value, ray.get_runtime_context().get_node_id(), os.getpid(), time.perf_counter() - start, steps)
+    return Done(value, ray.get_runtime_context().get_node_id(), os.getpid(), time.perf_counter() - start, steps,
+                time.process_time() - cpu)
 
 
 def _describe(exc: Exception) -> str:
