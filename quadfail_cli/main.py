@@ -307,7 +307,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", type=int, help="override the scenario's number of runs")
     p.add_argument("--duration", type=float, help="override the scenario's duration [s]")
     p.add_argument("--trace-runs", type=int, default=4, help="runs kept as time histories for the plot (default 4)")
-    add_ray_options(p, "runs per task (default 250)")
+    add_ray_options(p, "runs per task (default 500)")
     p.set_defaults(func=cmd_eval)
 
     p = sub.add_parser("compare", help="every controller of a suite on every scenario group of it: one table, a plot")
@@ -316,7 +316,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="folder for the table, JSON and plot (default bags/compare_<suite>)")
     p.add_argument("--duration", type=float, help="cap every scenario's duration [s] (a quick look)")
     p.add_argument("--runs", type=int, help="cap every scenario's number of runs (a quick look)")
-    add_ray_options(p, "runs per task (default 250)")
+    add_ray_options(p, "runs per task (default 500)")
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("envelope", help="each controller's success rate against steady wind and against parameter "
@@ -333,7 +333,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", default="realistic/base",
                    help="base scenario (default realistic/base: hummingbird at 100 m, rotor 4 lost at 1 s)")
     p.add_argument("--out", default="bags/envelope", help="folder for envelope.md, .json, .png (default bags/envelope)")
-    add_ray_options(p, "runs per task (default 250)")
+    add_ray_options(p, "runs per task (default 500)")
     p.set_defaults(func=cmd_envelope)
 
     p = sub.add_parser("fly", help="fly a scenario's first run through the ROS 2 graph: sim, fault injector and "
