@@ -105,12 +105,19 @@ class Cost:
         nodes = {s.node for s in self.shares.values()}
         rate = self.vehicle_steps / self.wall_s if self.wall_s > 0 else 0.0
         lines = [f"ray: {self.runs} runs in {self.tasks} tasks on {len(self.shares)} workers ({len(nodes)} node(s)): "
-                 f"{self.wall_s:.1f} s wall, {self.vehicle_steps / 1e6:.1f} M vehicle-steps, "
-                 f"{rate / 1e6:.2f} M vehicle-steps/s"]
+                 f"{self.wall_s:.1f} s wall, {_si(self.vehicle_steps)} vehicle-steps, {_si(rate)} vehicle-steps/s"]
         for s in sorted(self.shares.values(), key=lambda s: (s.node, s.pid)):
             lines.append(f"  node {s.node[:12]} pid {s.pid}: {s.tasks} tasks, {s.runs} runs "
                          f"({s.runs / max(self.runs, 1):.1%}), busy {s.busy_s:.1f} s")
         return "\n".join(lines)
+
+
+def _si(value: float) -> str:
+    """3 significant digits with k, M or G."""
+    for factor, prefix in ((1e9, "G"), (1e6, "M"), (1e3, "k")):
+        if abs(value) >= factor:
+            return f"{value / factor:.3g} {prefix}"
+    return f"{value:.3g}"
 
 
 def _execute(fn: Callable[..., tuple[Any, int]], args: tuple) -> Done:
