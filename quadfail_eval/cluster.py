@@ -34,7 +34,7 @@ from quadfail_eval.metrics import RunMetrics
 from quadfail_eval.runner import EvalResult, Trace, run_scenario
 
 LOCAL = "local"  # `--ray` without an address: a cluster on this machine, for this command only
-DEFAULT_BATCH_RUNS = 500  # runs per task: a task's fixed cost ~8 % (bench/campaign.py, docs/cluster.md)
+DEFAULT_BATCH_RUNS = 500  # runs per task: a task's fixed cost ~6 % (bench/campaign.py, docs/cluster.md)
 MAX_RETRIES = 3  # reruns of a batch whose worker died (a task that raises is not retried)
 POLL_S = 0.5  # the driver wakes this often while waiting (so Ctrl-C is seen at once)
 
