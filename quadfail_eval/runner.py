@@ -8,9 +8,9 @@ detector from the states and the commands it sent, or not at all. From `landing_
 descends (emergency landing). With `delay:` the controller at period k sees the measured state of
 period k - d_s (the first measurement until then) and the plant applies the command of period k - d_c
 (its initial rotor speeds until then); the trace records the applied command; with `delay.compensate`
-the controller predicts the state over both delays (`quadfail_controller/delay_compensation.py`). The plant may differ
-from the controller's model (`plant:`), and per run (`uncertainty:`): each run then flies its own
-plant, the same one it flies alone.
+the controller predicts the state over both delays (`quadfail_controller/delay_compensation.py`). The
+plant may differ from the controller's model (`plant:`), and per run (`uncertainty:`): each run then
+flies its own plant, the same one it flies alone.
 """
 
 from __future__ import annotations

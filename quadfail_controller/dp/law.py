@@ -20,8 +20,8 @@ class CollectiveTrim:
     hold in wind"). The law turns thrust into rotor speed with the static k Omega^2; eq. 5 gives less
     where the air goes through the disc from above (a tilt into the wind, a downdraft), and the
     altitude table tops out at +5 m/s^2, so without b such a deficit leaves the vehicle sinking.
-    gain 0.5 1/s^3: a 1 m error adds 0.5 m/s^2 per second, slower than the table's own altitude
-    response (it answers a 1 m error with its full 5 m/s^2); max 0.5 g, more than the rotors can add."""
+    gain 2 1/s^3: a 1 m error adds 2 m/s^2 per second, slower than the table's own altitude response
+    (it answers a 1 m error with its full 5 m/s^2 at once); max 0.5 g, more than the rotors can add."""
 
     gain_per_s3: float = 2.0
     max_mps2: float = 4.9
