@@ -54,6 +54,11 @@ def njit(**options: Any) -> Callable[[Callable[..., Any]], Any]:
     return decorate
 
 
+def set_threads(n: int) -> None:
+    """Run the parallel kernels on n threads in this process (a Ray task with one CPU: 1)."""
+    numba.set_num_threads(n)
+
+
 def _module_file(module: str) -> Path | None:
     base = ROOT.joinpath(*module.split("."))
     for path in (base.with_suffix(".py"), base / "__init__.py"):

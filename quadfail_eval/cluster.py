@@ -28,6 +28,7 @@ from typing import Any
 
 from tqdm import tqdm
 
+from quadfail_core import compiled
 from quadfail_core.errors import UserError
 from quadfail_core.scenario import Scenario, plant_vehicle
 from quadfail_eval.metrics import RunMetrics
@@ -122,10 +123,9 @@ def _si(value: float) -> str:
 
 def _execute(fn: Callable[..., tuple[Any, int]], args: tuple) -> Done:
     """The task body: fn(*args) returns (value, vehicle-steps flown)."""
-    import numba
     import ray
 
-    numba.set_num_threads(1)  # a task has one CPU: the workers, not numba's threads, are the parallelism
+    compiled.set_threads(1)  # a task has one CPU: the workers, not the kernels' threads, are the parallelism
     start, cpu = time.perf_counter(), time.process_time()
     value, steps = fn(*args)
     return Done(value, ray.get_runtime_context().get_node_id(), os.getpid(), time.perf_counter() - start, steps,
