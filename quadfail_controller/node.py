@@ -24,8 +24,10 @@ period on (quadfail_controller/landing.py); setting it false again holds the alt
 
 from __future__ import annotations
 
+import functools
 import time
 from collections import deque
+from collections.abc import Callable
 
 import numpy as np
 import rclpy
@@ -114,6 +116,9 @@ class ControllerNode(Node):
         self.last_state_wall = time.monotonic()
         self.stale_reported = False
         self.answered = 0
+        # What a swap says (its log line, its diagnostic) costs ~0.5 ms each (rcutils logging, /rosout):
+        # said after the period's command is out, not before it.
+        self.after_answer: list[Callable[[], None]] = []
 
         self.cmd_pub = self.create_publisher(JointState, topics.ROTOR_CMD, topics.LOCKSTEP_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, topics.MONITOR_QOS)
@@ -154,8 +159,9 @@ class ControllerNode(Node):
             if p.name == "controller":  # the last set wins; setting the active name cancels a pending swap
                 event = self.swap.request(p.value, active=self.active.name)
                 if self.swap.pending is not None:  # when it was asked, beside when it took effect ("switched")
-                    self.get_logger().info(f"swap {self.active.name} -> {p.value} asked after the period of "
-                                           f"{self.answered_period * self.period:.3f} s")
+                    asked = (f"swap {self.active.name} -> {p.value} asked after the period of "
+                             f"{self.answered_period * self.period:.3f} s")
+                    self.after_answer.append(functools.partial(self.get_logger().info, asked))
                 if event is not None:
                     self._diagnose(convert.OK, event.message, None, {"to": p.value})
             elif p.name == "landing":
@@ -240,6 +246,7 @@ class ControllerNode(Node):
             self.answered_period = period
             self.last_cmd = cmd
             self.answered += 1
+            self._say_after_answer()
 
     def _take_swap(self, time_s: float) -> None:
         """Switch to a swap's controller at this period if it is ready (the outgoing one answered until now)."""
@@ -249,8 +256,14 @@ class ControllerNode(Node):
             self.set_parameters([rclpy.parameter.Parameter("controller", value=self.active.name)])
         if ready is not None:
             previous, self.active = self.active.name, ready
-            self._diagnose(convert.OK, f"switched controller {previous} -> {self.active.name} at {time_s:.3f} s",
-                           time_s, {"from": previous, "to": self.active.name})
+            message = f"switched controller {previous} -> {self.active.name} at {time_s:.3f} s"
+            values = {"from": previous, "to": self.active.name}
+            self.after_answer.append(lambda: self._diagnose(convert.OK, message, time_s, values))
+
+    def _say_after_answer(self) -> None:
+        said, self.after_answer = self.after_answer, []
+        for say in said:
+            say()
 
     def _detect(self, obs: Observation) -> None:
         """Estimate rotor health from this state and the command the plant held since the last one."""
@@ -281,6 +294,7 @@ class ControllerNode(Node):
         self.active.set_target(self.target)
 
     def _check_stale(self) -> None:
+        self._say_after_answer()  # a swap asked when no state comes any more
         age = time.monotonic() - self.last_state_wall
         if age > value(self, "state_timeout_s") and not self.stale_reported:
             self.stale_reported = True
