@@ -268,9 +268,11 @@ def fly_scenarios(cluster: Cluster, jobs: Sequence[tuple[Scenario, str | None, i
             batches.append(batch)
             owner.append(j)
     dones = cluster.run(fly_batch, calls, batches, desc=desc)
+    by_job: list[list[Done]] = [[] for _ in jobs]
+    for done, j in zip(dones, owner, strict=True):
+        by_job[j].append(done)  # in run order
     out: list[tuple[EvalResult | UserError, float]] = []
-    for j, (scenario, _, _) in enumerate(jobs):
-        mine = [d for d, o in zip(dones, owner, strict=True) if o == j]  # in run order
+    for (scenario, _, _), mine in zip(jobs, by_job, strict=True):
         busy_s = sum(d.busy_s for d in mine)
         refused = next((d.value for d in mine if isinstance(d.value, UserError)), None)
         if refused is not None:

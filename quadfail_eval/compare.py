@@ -24,7 +24,6 @@ offline cost (DP build time, DDPG training time). JSON and a Markdown table; a P
 from __future__ import annotations
 
 import json
-import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -35,7 +34,7 @@ from quadfail_core.errors import ConfigError, UserError
 from quadfail_core.paths import config_dir, scenarios_dir
 from quadfail_core.scenario import load_scenario
 from quadfail_eval.metrics import RunMetrics
-from quadfail_eval.runner import EvalResult, run_scenario
+from quadfail_eval.runner import EvalResult, flights
 from quadfail_sim.simulator import FLYING, TERMINATION_NAMES
 
 SUITE_KEYS = {"name", "description", "controllers", "groups", "run_limits", "duration_limits", "success"}
@@ -235,38 +234,26 @@ def run_suite(suite: Suite, out_dir: Path | None = None, echo=print, duration_s:
                 limit = min(x for x in (sc.runs, suite.run_limits.get(controller), runs) if x is not None)
                 sc = sc.with_overrides(runs=limit, duration_s=min(duration_s, sc.duration_s) if duration_s else None)
                 jobs.append((controller, group, name, sc))
-    flown = None
-    if cluster is not None:
-        from quadfail_eval.cluster import fly_scenarios
-
-        flown = fly_scenarios(  # job i's (result or refusal, busy seconds); the plot's scenario keeps a trace
-            cluster, [(sc, c, 1 if g is suite.groups[0] and n == g.scenarios[0] else 0) for c, g, n, sc in jobs],
-            desc=f"compare {suite.name}")
+    # the plot's scenario keeps a trace
+    fly = flights([(sc, c, 1 if g is suite.groups[0] and n == g.scenarios[0] else 0) for c, g, n, sc in jobs],
+                  cluster, desc=f"compare {suite.name}")
     cells, first = [], {}
     for controller in suite.controllers:
         for group in suite.groups:
-            start, all_runs, success = time.perf_counter(), [], []
-            refused, busy_s = None, 0.0
+            all_runs, success = [], []
+            refused, wall = None, 0.0
             for i, (c, g, name, sc) in enumerate(jobs):
                 if c != controller or g is not group:
                     continue
-                try:
-                    if flown is None:
-                        result = run_scenario(sc, controller, trace_runs=1)
-                    else:
-                        outcome, seconds = flown[i]
-                        busy_s += seconds
-                        if isinstance(outcome, UserError):
-                            raise outcome
-                        result = outcome
-                except UserError as exc:  # the controller will not fly this vehicle (or this fault)
-                    refused = f"{name}: {exc}"
+                result, seconds = fly(i)
+                wall += seconds
+                if isinstance(result, UserError):  # the controller will not fly this vehicle (or this fault)
+                    refused = f"{name}: {result}"
                     break
                 all_runs += result.runs
                 success += [run_succeeds(r, sc.target.altitude_m, suite.success) for r in result.runs]
                 if group is suite.groups[0] and name == group.scenarios[0]:
                     first[controller] = result
-            wall = time.perf_counter() - start if flown is None else busy_s
             if refused is not None:
                 cells.append(refused_cell(controller, group.name, refused, wall))
                 echo(f"{controller:>14} {group.name:<20} refused: {refused}")

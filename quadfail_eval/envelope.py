@@ -28,7 +28,7 @@ from quadfail_core.errors import ConfigError, UserError
 from quadfail_core.scenario import Scenario, resolve_scenario_path, scenario_from_dict
 from quadfail_core.wind import TURBULENCE_CLASSES
 from quadfail_eval.compare import Criteria, run_succeeds
-from quadfail_eval.runner import run_scenario
+from quadfail_eval.runner import flights
 from quadfail_sim.simulator import FLYING, TERMINATION_NAMES
 
 DEFAULT_CONTROLLERS = ("dp", "ddpg", "relaxed-hover")
@@ -145,30 +145,17 @@ def run_envelope(controllers=DEFAULT_CONTROLLERS, runs: int = 200, duration_s: f
     jobs = [(controller, axis, value, point_scenario(data, str(path), axis, value, turbulence, runs, duration_s))
             for controller in controllers
             for axis, values in (("wind", env.winds_mps), ("uncertainty", env.scales)) for value in values]
-    flown = None
-    if cluster is not None:  # every point's batches at once; a point's wall_s is its batches' busy time
-        from quadfail_eval.cluster import fly_scenarios
-
-        flown = fly_scenarios(cluster, [(sc, controller, 0) for controller, _, _, sc in jobs], desc="envelope")
+    # on a cluster every point's batches at once, and a point's wall_s is its batches' busy time
+    fly = flights([(sc, controller, 0) for controller, _, _, sc in jobs], cluster, desc="envelope")
     for i, (controller, axis, value, sc) in enumerate(jobs):
-        start = time.perf_counter()
-        try:
-            if flown is None:
-                result = run_scenario(sc, controller, trace_runs=1)
-            else:
-                outcome, busy_s = flown[i]
-                if isinstance(outcome, UserError):
-                    raise outcome
-                result = outcome
-        except UserError as exc:
-            env.points.append(Point(controller, axis, value, 0, None, None, time.perf_counter() - start,
-                                    refused=str(exc)))
-            echo(f"{controller:>14} {axis:<11} {value:5g}: refused: {exc}")
+        result, seconds = fly(i)
+        if isinstance(result, UserError):
+            env.points.append(Point(controller, axis, value, 0, None, None, seconds, refused=str(result)))
+            echo(f"{controller:>14} {axis:<11} {value:5g}: refused: {result}")
             continue
         ok = [run_succeeds(r, sc.target.altitude_m, criteria) for r in result.runs]
         flying = [r.termination == TERMINATION_NAMES[FLYING] for r in result.runs]
-        p = Point(controller, axis, value, len(ok), sum(ok) / len(ok), sum(flying) / len(flying),
-                  time.perf_counter() - start if flown is None else busy_s)
+        p = Point(controller, axis, value, len(ok), sum(ok) / len(ok), sum(flying) / len(flying), seconds)
         env.points.append(p)
         echo(f"{controller:>14} {axis:<11} {value:5g}: success {p.success_rate:6.1%}, "
              f"flying {p.flying_rate:6.1%} of {p.runs} ({p.wall_s:.0f} s)")
@@ -182,24 +169,25 @@ def _rate(p: Point) -> str:
     return f"{p.success_rate:.1%} ({p.flying_rate:.0%})"
 
 
+def _axis_table(env: Envelope, axis: str, values, label, limit_label) -> list[str]:
+    """One axis's table: a row per controller, a column per point, and where it holds 99 % up to."""
+    lines = ["| controller | " + " | ".join(label(v) for v in values) + " | holds 99 % up to |",
+             "|---|" + "---|" * (len(values) + 1)]
+    for c in env.controllers:
+        limit = env.limit(c, axis)
+        lines.append(f"| {c} | " + " | ".join(_rate(env.point(c, axis, v)) for v in values) +
+                     f" | {'–' if limit is None else limit_label(limit)} |")
+    return lines
+
+
 def format_markdown(env: Envelope) -> str:
     turb = "no turbulence" if env.turbulence == "none" else f"{env.turbulence} turbulence"
     lines = [f"Envelope around `{env.base}`: {env.runs} runs x {env.duration_s:g} s per point; success "
              f"({env.criteria.describe()}), in brackets the share still flying at the end.", "",
              f"**Steady wind** [m/s], {turb}, nominal plant", "",
-             "| controller | " + " | ".join(f"{w:g}" for w in env.winds_mps) + " | holds 99 % up to |",
-             "|---|" + "---|" * (len(env.winds_mps) + 1)]
-    for c in env.controllers:
-        limit = env.limit(c, "wind")
-        lines.append(f"| {c} | " + " | ".join(_rate(env.point(c, "wind", w)) for w in env.winds_mps) +
-                     f" | {'–' if limit is None else f'{limit:g} m/s'} |")
-    lines += ["", "**Uncertainty** on every plant parameter (relative uniform ±scale; CG ±scale × 5 cm), still air", "",
-              "| controller | " + " | ".join(f"±{s:.0%}" for s in env.scales) + " | holds 99 % up to |",
-              "|---|" + "---|" * (len(env.scales) + 1)]
-    for c in env.controllers:
-        limit = env.limit(c, "uncertainty")
-        lines.append(f"| {c} | " + " | ".join(_rate(env.point(c, "uncertainty", s)) for s in env.scales) +
-                     f" | {'–' if limit is None else f'±{limit:.0%}'} |")
+             *_axis_table(env, "wind", env.winds_mps, lambda w: f"{w:g}", lambda w: f"{w:g} m/s"),
+             "", "**Uncertainty** on every plant parameter (relative uniform ±scale; CG ±scale × 5 cm), still air", "",
+             *_axis_table(env, "uncertainty", env.scales, lambda s: f"±{s:.0%}", lambda s: f"±{s:.0%}")]
     refusals = {p.controller: p.refused for p in env.points if p.refused is not None}
     for c, why in refusals.items():
         lines += ["", f"{c} refused: {why}"]

@@ -16,6 +16,8 @@ flies its own plant, the same one it flies alone.
 from __future__ import annotations
 
 import sys
+import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +27,7 @@ from quadfail_controller.base import Controller, Observation
 from quadfail_controller.delay_compensation import compensated
 from quadfail_controller.landing import Landing
 from quadfail_controller.registry import make_controller
+from quadfail_core.errors import UserError
 from quadfail_core.scenario import Scenario, controller_vehicle, plant_vehicle, plant_vehicles
 from quadfail_core.state import N_ROTORS
 from quadfail_core.vehicle import Vehicle
@@ -154,6 +157,33 @@ def run_scenario(scenario: Scenario, controller: Controller | str | None = None,
     trace = Trace(traced, *(np.asarray(samples[key]) for key in ("time_s", "state", "rotor_speed", "rotor_speed_cmd")))
     detections = (detector.detected_rotor, detector.detection_time_s) if detector is not None else (None, None)
     return EvalResult(scenario, vehicle, controller.name, metrics.finish(sim, *detections), trace)
+
+
+Flight = tuple["EvalResult | UserError", float]  # a job's result (or the controller's refusal) and its seconds
+
+
+def flights(jobs: Sequence[tuple[Scenario, str | None, int]], cluster=None,
+            desc: str = "") -> Callable[[int], Flight]:
+    """For (scenario, controller, trace_runs) jobs: a function from job i to its `Flight`. Without `cluster`
+    job i is flown when it is asked for (its seconds: wall), so a caller that stops early flies no more;
+    with one (a `quadfail_eval.cluster.Cluster`) every job's batches are flown at once first (its seconds:
+    the busy time of its batches)."""
+    if cluster is not None:
+        from quadfail_eval.cluster import fly_scenarios
+
+        flown = fly_scenarios(cluster, jobs, desc=desc)
+        return flown.__getitem__
+
+    def fly(i: int) -> Flight:
+        scenario, controller, trace_runs = jobs[i]
+        start = time.perf_counter()
+        try:
+            result: EvalResult | UserError = run_scenario(scenario, controller, trace_runs=trace_runs)
+        except UserError as exc:
+            result = exc
+        return result, time.perf_counter() - start
+
+    return fly
 
 
 def make_detector(scenario: Scenario, model: Vehicle, n: int):
