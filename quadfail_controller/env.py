@@ -80,7 +80,8 @@ from quadfail_core.target import Target
 from quadfail_core.vehicle import Vehicle, load_vehicle
 from quadfail_core.wind import WindSpec
 from quadfail_core.wire import observation_from_state
-from quadfail_sim.simulator import DEFAULT_STEP_S, FLYING, TERMINATION_NAMES, BatchSimulator, pack_vehicle
+from quadfail_sim.delay import DelayLine
+from quadfail_sim.simulator import DEFAULT_STEP_S, FLYING, TERMINATION_NAMES, BatchSimulator
 from quadfail_sim.wind import scenario_wind
 
 ENV_ID = "QuadFail-v0"
@@ -114,42 +115,6 @@ def reset_vehicles(sim: BatchSimulator, mask, state, rotor_speed=None, effective
     sim.touchdown.time_s[mask] = np.nan
     sim.touchdown.vertical_speed_mps[mask] = np.nan
     sim.saturated_commands[mask] = 0
-
-
-def set_plants(sim: BatchSimulator, mask, vehicles: Sequence[Vehicle]) -> None:
-    """Give the vehicles where `mask` is True new plants, one each (K = mask.sum() of them), in a
-    simulator built with one plant per vehicle. (Against BatchSimulator's internals, like reset_vehicles.)"""
-    idx = np.flatnonzero(np.asarray(mask, dtype=bool).reshape(sim.n))
-    if len(sim.vehicles) != sim.n or len(vehicles) != len(idx):
-        raise ValueError(f"need a simulator with one plant per vehicle and {len(idx)} plants, got "
-                         f"{len(sim.vehicles)} of {sim.n} and {len(vehicles)}")
-    for i, v in zip(idx, vehicles, strict=True):
-        sim.vehicles[i] = v
-        sim.params[i] = pack_vehicle(v)
-    sim.vehicle = sim.vehicles[0]
-    limits = np.array([[v.rotor_speed_min_radps, v.rotor_speed_max_radps] for v in sim.vehicles])
-    sim._speed_limits = (limits[0, 0], limits[0, 1]) if sim.n == 1 else (limits[:, :1], limits[:, 1:])
-
-
-class _DelayRing:
-    """A transport delay of `depth` periods per vehicle: `push` returns what was pushed `depth` pushes
-    ago; `fill` sets the pending entries of some vehicles (an episode's start). Depth 0 hands x back."""
-
-    def __init__(self, depth: int, n: int, dim: int):
-        self.depth = depth
-        self.ring = np.zeros((depth, n, dim))
-        self.index = 0  # slot of the oldest entry
-
-    def push(self, x: np.ndarray) -> np.ndarray:
-        if self.depth == 0:
-            return x
-        out = self.ring[self.index].copy()
-        self.ring[self.index] = x
-        self.index = (self.index + 1) % self.depth
-        return out
-
-    def fill(self, mask: np.ndarray, x: np.ndarray) -> None:
-        self.ring[:, mask] = x
 
 
 def fault_health(schedule: FaultSchedule, time_s) -> np.ndarray:
@@ -229,8 +194,8 @@ class _Batch:
 
         self.start_steps = np.zeros(n, dtype=np.int64)  # sim.steps when each vehicle's episode began
         self.periods = np.zeros(n, dtype=np.int64)  # control periods flown in the episode
-        self.state_delay = _DelayRing(self.delay.state_periods, n, self.observation_space.shape[0])
-        self.command_delay = _DelayRing(self.delay.command_periods, n, N_ROTORS)
+        self.state_delay = DelayLine(self.delay.state_periods, shape=(n, self.observation_space.shape[0]))
+        self.command_delay = DelayLine(self.delay.command_periods, shape=(n, N_ROTORS))
 
     def draw_plants(self, seeds: np.ndarray) -> list[Vehicle]:
         """The plants of the given draws: run 0 of the uncertainty model seeded by each."""
@@ -257,7 +222,7 @@ class _Batch:
         # Domain draws after the state draws: without them the generator advances exactly as before.
         if self.uncertainty.uncertain:
             self.plant_seeds[mask] = rng.integers(0, 2**63 - 1, size=k)
-            set_plants(self.sim, mask, self.draw_plants(self.plant_seeds[mask]))
+            self.sim.set_plants(mask, self.draw_plants(self.plant_seeds[mask]))
         if mask.all():
             if self.sim.wind is not None:
                 self.sim.wind.seed = int(rng.integers(0, 2**63 - 1))  # sim.reset re-seeds every stream
@@ -387,7 +352,7 @@ class _BatchView:
         self.np_random.bit_generator.state = state["np_random"]
         if b.uncertainty.uncertain:
             b.plant_seeds[:] = state["plant_seeds"]
-            set_plants(sim, np.ones(sim.n, dtype=bool), b.draw_plants(b.plant_seeds))
+            sim.set_plants(np.ones(sim.n, dtype=bool), b.draw_plants(b.plant_seeds))
         if sim.wind is not None:
             sim.wind.seed = int(state["wind_seed"])
             sim.wind.state[:] = state["wind_state"]

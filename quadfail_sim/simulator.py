@@ -70,10 +70,9 @@ class BatchSimulator:
         if wind is not None and (wind.n != n or abs(wind.step_s - step_s) > 1e-15):
             raise ValueError(f"wind is for {wind.n} vehicles at {wind.step_s} s steps, not {n} at {step_s} s")
         self.wind = wind
+        self.gyroscopic = gyroscopic
         self.params = np.ascontiguousarray(np.stack([pack_vehicle(v, gyroscopic=gyroscopic) for v in vehicles]))
-        # Speed limits: scalars for one plant (as before), a column per vehicle otherwise.
-        limits = np.array([[v.rotor_speed_min_radps, v.rotor_speed_max_radps] for v in vehicles])
-        self._speed_limits = (limits[0, 0], limits[0, 1]) if len(vehicles) == 1 else (limits[:, :1], limits[:, 1:])
+        self._set_speed_limits()
         self._kernel = _step_parallel if n >= PARALLEL_FROM else _step_serial
         self._x = np.zeros((n, N_PLANT))
         self.effectiveness = np.ones((n, N_ROTORS))
@@ -81,6 +80,25 @@ class BatchSimulator:
         self.touchdown = Touchdown(np.full(n, np.nan), np.full(n, np.nan))
         self.saturated_commands = np.zeros(n, dtype=np.int64)
         self.steps = 0  # integration steps taken; time = steps * step_s, never an accumulated sum
+
+    def _set_speed_limits(self) -> None:
+        # Speed limits: scalars for one plant (as before), a column per vehicle otherwise.
+        limits = np.array([[v.rotor_speed_min_radps, v.rotor_speed_max_radps] for v in self.vehicles])
+        self._speed_limits = ((limits[0, 0], limits[0, 1]) if len(self.vehicles) == 1
+                              else (limits[:, :1], limits[:, 1:]))
+
+    def set_plants(self, mask, vehicles: Sequence[Vehicle]) -> None:
+        """New plants for the vehicles where `mask` is True, one each (K = mask.sum() of them), in a
+        simulator built with one plant per vehicle (the training env's per-episode draws)."""
+        idx = np.flatnonzero(np.asarray(mask, dtype=bool).reshape(self.n))
+        if len(self.vehicles) != self.n or len(vehicles) != len(idx):
+            raise ValueError(f"need a simulator with one plant per vehicle and {len(idx)} plants, got "
+                             f"{len(self.vehicles)} of {self.n} and {len(vehicles)}")
+        for i, v in zip(idx, vehicles, strict=True):
+            self.vehicles[i] = v
+            self.params[i] = pack_vehicle(v, gyroscopic=self.gyroscopic)
+        self.vehicle = self.vehicles[0]
+        self._set_speed_limits()
 
     @property
     def time_s(self) -> float:
